@@ -1,0 +1,181 @@
+//! Small dense kernels that work in caller-provided storage, so the control loop never
+//! allocates. Matrices here are robot-sized (n ≤ 6, h ≤ 12).
+
+use nalgebra::{DMatrix, DVector};
+
+/// A pivot below `RANK_TOL` times the largest diagonal entry counts as zero (rank deficiency).
+pub(crate) const RANK_TOL: f64 = 1e-10;
+
+/// In-place Cholesky `G = L Lᵀ` of the leading `k × k` block (lower triangle holds `L`).
+/// Returns `false` if a pivot is not positive relative to the largest diagonal entry.
+pub(crate) fn cholesky_in_place(g: &mut DMatrix<f64>, k: usize) -> bool {
+    let mut scale = 0.0f64;
+    for i in 0..k {
+        scale = scale.max(g[(i, i)].abs());
+    }
+    if !(scale > 0.0) || !scale.is_finite() {
+        return false;
+    }
+    for j in 0..k {
+        let mut d = g[(j, j)];
+        for p in 0..j {
+            d -= g[(j, p)] * g[(j, p)];
+        }
+        if !(d > RANK_TOL * scale) {
+            return false;
+        }
+        let ljj = d.sqrt();
+        g[(j, j)] = ljj;
+        for i in (j + 1)..k {
+            let mut s = g[(i, j)];
+            for p in 0..j {
+                s -= g[(i, p)] * g[(j, p)];
+            }
+            g[(i, j)] = s / ljj;
+        }
+    }
+    true
+}
+
+/// Solves `L Lᵀ x = b` in place with the factor from [`cholesky_in_place`] (leading `k` entries).
+pub(crate) fn cholesky_solve_in_place(l: &DMatrix<f64>, k: usize, x: &mut [f64]) {
+    for i in 0..k {
+        let mut s = x[i];
+        for p in 0..i {
+            s -= l[(i, p)] * x[p];
+        }
+        x[i] = s / l[(i, i)];
+    }
+    for i in (0..k).rev() {
+        let mut s = x[i];
+        for p in (i + 1)..k {
+            s -= l[(p, i)] * x[p];
+        }
+        x[i] = s / l[(i, i)];
+    }
+}
+
+/// The (regularized) W-weighted pseudo-inverse restricted to the rows marked `free`:
+///
+/// ```text
+///   G = Σ_{j free} b_j b_jᵀ / w_j + reg·I,   A[j,:] = b_jᵀ G⁻¹ / w_j (j free),  A[j,:] = 0 otherwise
+/// ```
+///
+/// With `reg = 0` this is `W⁻¹Bᵀ(BW⁻¹Bᵀ)⁻¹` on the free columns. `g` (n×n) is scratch and keeps
+/// the Cholesky factor on return. Returns `false` (and leaves `a` unspecified) when `G` is
+/// numerically singular.
+pub fn weighted_pinv_into(
+    b: &DMatrix<f64>,
+    w: &DVector<f64>,
+    free: &[bool],
+    reg: f64,
+    g: &mut DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+) -> bool {
+    let n = b.nrows();
+    let h = b.ncols();
+    debug_assert_eq!(a.shape(), (h, n));
+    debug_assert_eq!(g.shape(), (n, n));
+    g.fill(0.0);
+    for j in 0..h {
+        if !free[j] {
+            continue;
+        }
+        let inv_w = 1.0 / w[j];
+        for r in 0..n {
+            let br = b[(r, j)] * inv_w;
+            for c in 0..=r {
+                g[(r, c)] += br * b[(c, j)];
+            }
+        }
+    }
+    for r in 0..n {
+        g[(r, r)] += reg;
+    }
+    if !cholesky_in_place(g, n) {
+        return false;
+    }
+    // Row j of A solves G a_jᵀ = b_j / w_j (G symmetric).
+    let mut col = [0.0f64; MAX_N];
+    for j in 0..h {
+        if !free[j] {
+            for c in 0..n {
+                a[(j, c)] = 0.0;
+            }
+            continue;
+        }
+        let inv_w = 1.0 / w[j];
+        for r in 0..n {
+            col[r] = b[(r, j)] * inv_w;
+        }
+        cholesky_solve_in_place(g, n, &mut col[..n]);
+        for c in 0..n {
+            a[(j, c)] = col[c];
+        }
+    }
+    true
+}
+
+/// Largest number of generalized forces the kernels support without allocating.
+pub const MAX_N: usize = 16;
+
+/// In-place LU with partial pivoting of the leading `k × k` block; `perm` receives the row order.
+/// Returns `false` when a pivot is zero relative to the matrix scale.
+pub(crate) fn lu_in_place(m: &mut DMatrix<f64>, k: usize, perm: &mut [usize]) -> bool {
+    let mut scale = 0.0f64;
+    for i in 0..k {
+        for j in 0..k {
+            scale = scale.max(m[(i, j)].abs());
+        }
+        perm[i] = i;
+    }
+    if !(scale > 0.0) || !scale.is_finite() {
+        return false;
+    }
+    for c in 0..k {
+        let mut p = c;
+        for r in (c + 1)..k {
+            if m[(r, c)].abs() > m[(p, c)].abs() {
+                p = r;
+            }
+        }
+        if !(m[(p, c)].abs() > RANK_TOL * scale) {
+            return false;
+        }
+        if p != c {
+            m.swap_rows(p, c);
+            perm.swap(p, c);
+        }
+        let piv = m[(c, c)];
+        for r in (c + 1)..k {
+            let f = m[(r, c)] / piv;
+            m[(r, c)] = f;
+            for cc in (c + 1)..k {
+                let v = m[(c, cc)];
+                m[(r, cc)] -= f * v;
+            }
+        }
+    }
+    true
+}
+
+/// Solves `M x = b` in place with the factor from [`lu_in_place`].
+pub(crate) fn lu_solve_in_place(lu: &DMatrix<f64>, k: usize, perm: &[usize], b: &[f64], x: &mut [f64]) {
+    for i in 0..k {
+        x[i] = b[perm[i]];
+    }
+    for i in 0..k {
+        let mut s = x[i];
+        for p in 0..i {
+            s -= lu[(i, p)] * x[p];
+        }
+        x[i] = s;
+    }
+    for i in (0..k).rev() {
+        let mut s = x[i];
+        for p in (i + 1)..k {
+            s -= lu[(i, p)] * x[p];
+        }
+        x[i] = s / lu[(i, i)];
+    }
+}
