@@ -1,0 +1,441 @@
+//! The compensator bank (thesis §4.4, §6.3, §7.3, §8.3; DESIGN §2.3–§2.5).
+//!
+//! For each pattern i (failed set `F_i`, healthy set `H_i`) a compensator holds an allocation
+//! map `A_i` (|H_i| × n) and per-row estimates. Row j ∈ H_i of its command is
+//!
+//! ```text
+//!   τ_c(i),j = χ_ij μ_ij + η_ij θ_ij + Σ_{k∈F_i} (ρ_ik(j)ᵀ f_ak(t)) φ_ik,j + o_ij
+//!   μ_i = A_i w₀,   η_i = A_i Y,   φ_ik = −A_i b_k
+//! ```
+//!
+//! and the bank commands `τ_c = Σ_i τ_c(i)`. With the true pattern i*, estimates equal to
+//! `χ_i*` (1 for i*, 0 otherwise), `χ_i* θ*`, `χ_i* ρ_k*`, the compensator delivers
+//! `B_H τ_H + Σ_{k∈F} b_k τ̄_k = w₀ + Yθ* = w_d` exactly, since `B_H A = I`. The error
+//! `τ_c − τ_c*` is linear in the estimation errors, row by row, and the laws (with
+//! `g_j = e_aᵀ b_j`, b_j the column of the row's actuator)
+//!
+//! ```text
+//!   χ̇_ij = −γ_χ g_j μ_ij,    θ̇_ij = −γ_θ g_j η_ijᵀ,    ρ̇_ik(j) = −γ_ρ g_j φ_ik,j f_ak
+//! ```
+//!
+//! cancel the cross terms in `V = ½e_aᵀMe_a + Σ_{rows of healthy actuators} (χ̃²/2γ_χ + …)`, so
+//! `V̇ ≤ −e_aᵀK_d e_a` (backstepping: `−c₁‖z₁‖² − c₂‖z₂‖²`) for every pattern; rows of failed
+//! actuators never reach the plant and drop out of V. Projection keeps `χ ∈ [0, 1]` and
+//! θ, ρ in the convex hull of 0 and the known box of θ*, ρ* (they estimate `χ_i* θ*`, and
+//! χ_i* ∈ {0, 1}). The laws are integrated at the control rate (Euler) and projected by a clamp.
+//!
+//! **Allocation.** Fixed rules give `A_i` directly (offset 0). The QP variant works in two
+//! passes per compensator:
+//! 1. evaluate the rows with the unconstrained map (W-weighted `pinv`), take the demand
+//!    `d_i = B_H τ_unc` (with row-consistent estimates this is exactly the force the
+//!    compensator means to deliver: `χ w₀ + Yθ − Σ b_k ρ_kᵀf_ak`);
+//! 2. solve the QP for `d_i` and re-evaluate the rows with the QP's local map: free rows get
+//!    the local weighted pseudo-inverse and the known offset `o = −A_Fr B_S u_S`, rows at a
+//!    bound output the bound (zero regressors: they do not adapt while saturated). With
+//!    row-consistent estimates pass 2 reproduces the QP solution exactly.
+//!
+//! The limits bind the *total* command, so the compensators allocate in turn, most likely
+//! pattern first (largest mean χ; ties by bank order), each into the room the earlier ones
+//! left: `[τ_min − Σ_earlier, τ_max − Σ_earlier]`, intersected with the rate box around the
+//! last total command. With no bound active the local map is the weighted pseudo-inverse and
+//! the QP bank is the fixed `pinv` bank, number for number.
+
+use super::{FamilySignals, Pattern};
+use crate::failures::Basis;
+use afc_allocation::{Bounds, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, RowState, SolvePath};
+use nalgebra::{DMatrix, DVector};
+use std::time::Instant;
+
+/// Gains, boxes, bases and initial estimates of the bank.
+#[derive(Debug, Clone)]
+pub struct BankConfig {
+    pub gamma_chi: f64,
+    pub gamma_theta: f64,
+    pub gamma_rho: f64,
+    /// known box of θ* (p entries)
+    pub theta_box: Vec<(f64, f64)>,
+    /// known box of ρ_k* for each actuator k and basis component
+    pub rho_box: Vec<Vec<(f64, f64)>>,
+    /// the controller's failure basis f_ak for each actuator k (all of one length)
+    pub basis: Vec<Vec<Basis>>,
+    /// χ_ij(0), one value per pattern
+    pub chi_init: Vec<f64>,
+    /// θ_ij(0) (p)
+    pub theta_init: Vec<f64>,
+    pub rho_init: f64,
+    pub sample_period: f64,
+}
+
+/// A fixed rule in global (0-based) actuator numbers, for one pattern.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FixedRuleSpec {
+    Select(Vec<usize>),
+    Share(Vec<Vec<usize>>),
+    Pinv,
+}
+
+/// Which allocation the bank uses.
+#[derive(Debug, Clone)]
+pub enum AllocationSetup {
+    /// one rule per pattern; `weights` (m) serve the `pinv` rule
+    Fixed { rules: Vec<FixedRuleSpec>, weights: Vec<f64> },
+    /// W (m), u_p (m), and the actuator limits and rate limits (m; ±∞ / ∞ for none)
+    Qp { weights: Vec<f64>, preferred: Vec<f64>, lower: Vec<f64>, upper: Vec<f64>, rate: Vec<f64>, settings: QpSettings },
+}
+
+/// What one control step cost and did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StepStats {
+    pub allocation_ns: u64,
+    pub qp_solves: u32,
+    pub clarabel_solves: u32,
+    pub fallbacks: u32,
+}
+
+enum Allocator {
+    Fixed(FixedAllocator),
+    Qp { qp: Box<QpAllocator>, unconstrained: FixedAllocator },
+}
+
+struct Compensator {
+    pattern: Pattern,
+    /// χ_ij (h)
+    chi: DVector<f64>,
+    /// θ_ij stored as p × h (column r = row r's θ), i.e. row-major h × p
+    theta: DMatrix<f64>,
+    /// ρ_ik(j) stored as (nf·nb) × h (column r = row r's ρ's, failed actuator major)
+    rho: DMatrix<f64>,
+    b_h: DMatrix<f64>,
+    b_f: DMatrix<f64>,
+    map: LocalMap,
+    mu: DVector<f64>,
+    eta: DMatrix<f64>,
+    phi: DMatrix<f64>,
+    /// basis values of the failed actuators at t, nf × nb
+    fvals: DMatrix<f64>,
+    command: DVector<f64>,
+    demand: DVector<f64>,
+}
+
+/// The bank of compensators and its adaptive laws. All storage is allocated in [`Bank::new`].
+pub struct Bank {
+    n: usize,
+    m: usize,
+    p: usize,
+    nb: usize,
+    config: BankConfig,
+    comps: Vec<Compensator>,
+    /// one allocator per compensator (kept apart so a compensator can be evaluated while its
+    /// allocator is borrowed)
+    allocators: Vec<Allocator>,
+    /// QP mode only: W, u_p, limits, rate (m)
+    qp_weights: Vec<f64>,
+    qp_preferred: Vec<f64>,
+    limits: Bounds,
+    rate: DVector<f64>,
+    last_total: DVector<f64>,
+    room: Bounds,
+    order: Vec<usize>,
+    is_qp: bool,
+    first_step: bool,
+}
+
+fn hull0(b: (f64, f64)) -> (f64, f64) {
+    (b.0.min(0.0), b.1.max(0.0))
+}
+
+impl Bank {
+    pub fn new(patterns: Vec<Pattern>, n: usize, m: usize, p: usize, config: BankConfig, setup: AllocationSetup) -> Result<Self, String> {
+        let nb = config.basis.first().map_or(0, |b| b.len());
+        if config.basis.len() != m || config.basis.iter().any(|b| b.len() != nb) {
+            return Err(format!("the failure basis must list the same number of functions for each of the {m} actuators"));
+        }
+        if config.rho_box.len() != m || config.rho_box.iter().any(|b| b.len() != nb) {
+            return Err(format!("the rho box must give {nb} intervals for each of the {m} actuators"));
+        }
+        if config.theta_box.len() != p || config.theta_init.len() != p {
+            return Err(format!("theta box and initial theta need {p} entries"));
+        }
+        if config.chi_init.len() != patterns.len() {
+            return Err(format!("chi_init needs one value per pattern ({})", patterns.len()));
+        }
+        let mut comps = Vec::with_capacity(patterns.len());
+        let mut allocators = Vec::with_capacity(patterns.len());
+        let is_qp = matches!(setup, AllocationSetup::Qp { .. });
+        for (i, pat) in patterns.into_iter().enumerate() {
+            let h = pat.healthy.len();
+            let nf = pat.failed.len();
+            let local = |j: usize| pat.healthy.iter().position(|&x| x == j);
+            let allocator = match &setup {
+                AllocationSetup::Fixed { rules, weights } => {
+                    let rule = match &rules[i] {
+                        FixedRuleSpec::Pinv => FixedRule::Pinv(DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]))),
+                        FixedRuleSpec::Select(s) => FixedRule::Select(
+                            s.iter().map(|&j| local(j).ok_or_else(|| format!("pattern {}: select lists actuator {} which this pattern treats as failed", pat.name, j + 1))).collect::<Result<_, _>>()?,
+                        ),
+                        FixedRuleSpec::Share(groups) => FixedRule::Share(
+                            groups
+                                .iter()
+                                .map(|g| g.iter().map(|&j| local(j).ok_or_else(|| format!("pattern {}: share lists actuator {} which this pattern treats as failed", pat.name, j + 1))).collect::<Result<Vec<_>, _>>())
+                                .collect::<Result<_, _>>()?,
+                        ),
+                    };
+                    Allocator::Fixed(FixedAllocator::new(rule, n, h).map_err(|e| format!("pattern {}: {e}", pat.name))?)
+                }
+                AllocationSetup::Qp { weights, lower, upper, rate, settings, .. } => {
+                    let w = DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]));
+                    // A side of the box is finite when the limit or the rate limit is.
+                    let structure = Bounds {
+                        lower: DVector::from_iterator(h, pat.healthy.iter().map(|&j| if lower[j].is_finite() || rate[j].is_finite() { -1.0 } else { f64::NEG_INFINITY })),
+                        upper: DVector::from_iterator(h, pat.healthy.iter().map(|&j| if upper[j].is_finite() || rate[j].is_finite() { 1.0 } else { f64::INFINITY })),
+                    };
+                    let qp = QpAllocator::new(n, w.clone(), &structure, settings.clone()).map_err(|e| format!("pattern {}: {e}", pat.name))?;
+                    let unconstrained = FixedAllocator::new(FixedRule::Pinv(w), n, h).map_err(|e| format!("pattern {}: {e}", pat.name))?;
+                    Allocator::Qp { qp: Box::new(qp), unconstrained }
+                }
+            };
+            let th0 = DVector::from_iterator(p, config.theta_init.iter().copied());
+            let mut theta = DMatrix::zeros(p, h);
+            for r in 0..h {
+                theta.set_column(r, &th0);
+            }
+            comps.push(Compensator {
+                chi: DVector::from_element(h, config.chi_init[i]),
+                theta,
+                rho: DMatrix::from_element(nf * nb, h, config.rho_init),
+                b_h: DMatrix::zeros(n, h),
+                b_f: DMatrix::zeros(n, nf),
+                map: LocalMap::zeros(h, n),
+                mu: DVector::zeros(h),
+                eta: DMatrix::zeros(h, p),
+                phi: DMatrix::zeros(h, nf),
+                fvals: DMatrix::zeros(nf, nb),
+                command: DVector::zeros(h),
+                demand: DVector::zeros(n),
+                pattern: pat,
+            });
+            allocators.push(allocator);
+        }
+        let (qp_weights, qp_preferred, limits, rate) = match &setup {
+            AllocationSetup::Qp { weights, preferred, lower, upper, rate, .. } => (
+                weights.clone(),
+                preferred.clone(),
+                Bounds { lower: DVector::from_vec(lower.clone()), upper: DVector::from_vec(upper.clone()) },
+                DVector::from_vec(rate.clone()),
+            ),
+            AllocationSetup::Fixed { .. } => (vec![1.0; m], vec![0.0; m], Bounds::unbounded(m), DVector::from_element(m, f64::INFINITY)),
+        };
+        let mut bank = Self {
+            n,
+            m,
+            p,
+            nb,
+            order: (0..comps.len()).collect(),
+            comps,
+            allocators,
+            qp_weights,
+            qp_preferred,
+            room: limits.clone(),
+            limits,
+            rate,
+            last_total: DVector::zeros(m),
+            is_qp,
+            first_step: true,
+            config,
+        };
+        bank.project_all();
+        Ok(bank)
+    }
+
+    pub fn patterns(&self) -> impl Iterator<Item = &Pattern> {
+        self.comps.iter().map(|c| &c.pattern)
+    }
+    pub fn len(&self) -> usize {
+        self.comps.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.comps.is_empty()
+    }
+    pub fn dims(&self) -> (usize, usize, usize, usize) {
+        (self.n, self.m, self.p, self.nb)
+    }
+    pub fn is_qp(&self) -> bool {
+        self.is_qp
+    }
+    pub fn qp_weights(&self) -> &[f64] {
+        &self.qp_weights
+    }
+
+    /// χ, θ (row-major h×p), ρ (row-major h×(nf·nb)), allocation rows and command of pattern i.
+    pub fn estimates(&self, i: usize) -> (&[f64], &[f64], &[f64], &[RowState], &[f64]) {
+        let c = &self.comps[i];
+        (c.chi.as_slice(), c.theta.as_slice(), c.rho.as_slice(), &c.map.rows, c.command.as_slice())
+    }
+
+    /// The known boxes the estimates must stay in: (θ hull, ρ hull per actuator/component).
+    pub fn estimate_boxes(&self) -> (Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>) {
+        (self.config.theta_box.iter().map(|&b| hull0(b)).collect(), self.config.rho_box.iter().map(|v| v.iter().map(|&b| hull0(b)).collect()).collect())
+    }
+
+    /// Computes the bank's total command `tau_c` (m) for the signals at time t.
+    pub fn command(&mut self, t: f64, sig: &FamilySignals, tau_c: &mut DVector<f64>) -> Result<StepStats, String> {
+        let start = Instant::now();
+        let mut stats = StepStats::default();
+        for c in self.comps.iter_mut() {
+            for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                c.b_h.set_column(r, &sig.b.column(j));
+            }
+            for (k, &j) in c.pattern.failed.iter().enumerate() {
+                c.b_f.set_column(k, &sig.b.column(j));
+                for (bi, basis) in self.config.basis[j].iter().enumerate() {
+                    c.fvals[(k, bi)] = basis.eval(t);
+                }
+            }
+        }
+        tau_c.fill(0.0);
+        if self.is_qp {
+            self.command_qp(sig, tau_c, &mut stats)?;
+        } else {
+            for (c, alloc) in self.comps.iter_mut().zip(self.allocators.iter_mut()) {
+                let Allocator::Fixed(fixed) = alloc else { unreachable!() };
+                fixed.map_into(&c.b_h, &mut c.map).map_err(|e| format!("t = {t:.3} s, pattern {}: {e}", c.pattern.name))?;
+                c.evaluate_rows(sig);
+                for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                    tau_c[j] += c.command[r];
+                }
+            }
+        }
+        self.last_total.copy_from(tau_c);
+        self.first_step = false;
+        stats.allocation_ns = start.elapsed().as_nanos() as u64;
+        Ok(stats)
+    }
+
+    fn command_qp(&mut self, sig: &FamilySignals, tau_c: &mut DVector<f64>, stats: &mut StepStats) -> Result<(), String> {
+        // Most likely pattern first; stable sort keeps bank order on ties.
+        let comps = &self.comps;
+        self.order.sort_by(|&a, &b| comps[b].chi.mean().total_cmp(&comps[a].chi.mean()));
+        // Total box: limits ∩ rate box around the last total command.
+        self.room.lower.copy_from(&self.limits.lower);
+        self.room.upper.copy_from(&self.limits.upper);
+        if !self.first_step {
+            self.room.intersect_rate(&self.last_total, &self.rate, self.config.sample_period);
+        } else {
+            // No last command yet: the rate box is centred on the first unconstrained command,
+            // i.e. only the position limits bind on the first step.
+            for j in 0..self.m {
+                if self.rate[j].is_finite() {
+                    self.room.lower[j] = if self.limits.lower[j].is_finite() { self.limits.lower[j] } else { -1e12 };
+                    self.room.upper[j] = if self.limits.upper[j].is_finite() { self.limits.upper[j] } else { 1e12 };
+                }
+            }
+        }
+        for oi in 0..self.order.len() {
+            let c = &mut self.comps[self.order[oi]];
+            let Allocator::Qp { qp, unconstrained } = &mut self.allocators[self.order[oi]] else { unreachable!() };
+            // Pass 1: the demand from the unconstrained map.
+            unconstrained.map_into(&c.b_h, &mut c.map).map_err(|e| format!("pattern {}: {e}", c.pattern.name))?;
+            c.evaluate_rows(sig);
+            c.b_h.mul_to(&c.command, &mut c.demand);
+            // Pass 2: QP in the room left, then the rows with the local map.
+            qp.b.copy_from(&c.b_h);
+            qp.demand.copy_from(&c.demand);
+            for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                qp.bounds.lower[r] = self.room.lower[j];
+                qp.bounds.upper[r] = self.room.upper[j];
+                qp.preferred[r] = self.qp_preferred[j];
+            }
+            let sol = qp.solve().map_err(|e| format!("pattern {}: {e}", c.pattern.name))?;
+            stats.qp_solves += 1;
+            if sol.clarabel_status.is_some() {
+                stats.clarabel_solves += 1;
+            }
+            if sol.path == SolvePath::Fallback {
+                stats.fallbacks += 1;
+            }
+            let lm = qp.local_map();
+            c.map.map.copy_from(&lm.map);
+            c.map.offset.copy_from(&lm.offset);
+            c.map.rows.copy_from_slice(&lm.rows);
+            c.evaluate_rows(sig);
+            for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                tau_c[j] += c.command[r];
+                self.room.lower[j] -= c.command[r];
+                self.room.upper[j] -= c.command[r];
+            }
+        }
+        Ok(())
+    }
+
+    /// One Euler step of the adaptive laws with the regressors of the last [`Bank::command`],
+    /// followed by the projection (clamp) onto the boxes.
+    pub fn adapt(&mut self, sig: &FamilySignals) {
+        let dt = self.config.sample_period;
+        let (gc, gt, gr) = (self.config.gamma_chi, self.config.gamma_theta, self.config.gamma_rho);
+        let nb = self.nb;
+        for c in self.comps.iter_mut() {
+            for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                let g: f64 = (0..self.n).map(|i| sig.e_a[i] * sig.b[(i, j)]).sum();
+                if g == 0.0 {
+                    continue;
+                }
+                c.chi[r] -= dt * gc * g * c.mu[r];
+                for l in 0..self.p {
+                    c.theta[(l, r)] -= dt * gt * g * c.eta[(r, l)];
+                }
+                for k in 0..c.pattern.failed.len() {
+                    let phi = c.phi[(r, k)];
+                    for b in 0..nb {
+                        c.rho[(k * nb + b, r)] -= dt * gr * g * phi * c.fvals[(k, b)];
+                    }
+                }
+            }
+        }
+        self.project_all();
+    }
+
+    fn project_all(&mut self) {
+        let nb = self.nb;
+        for c in self.comps.iter_mut() {
+            c.chi.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+            for r in 0..c.pattern.healthy.len() {
+                for (l, &b) in self.config.theta_box.iter().enumerate() {
+                    let (lo, hi) = hull0(b);
+                    c.theta[(l, r)] = c.theta[(l, r)].clamp(lo, hi);
+                }
+                for (k, &jf) in c.pattern.failed.iter().enumerate() {
+                    for bi in 0..nb {
+                        let (lo, hi) = hull0(self.config.rho_box[jf][bi]);
+                        c.rho[(k * nb + bi, r)] = c.rho[(k * nb + bi, r)].clamp(lo, hi);
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Compensator {
+    /// μ = A w₀, η = A Y, φ = −A B_F, then the row-wise command with the current estimates.
+    fn evaluate_rows(&mut self, sig: &FamilySignals) {
+        let a = &self.map.map;
+        a.mul_to(&sig.w0, &mut self.mu);
+        a.mul_to(&sig.y, &mut self.eta);
+        a.mul_to(&self.b_f, &mut self.phi);
+        self.phi.neg_mut();
+        let nb = self.fvals.ncols();
+        for r in 0..self.command.len() {
+            let mut u = self.chi[r] * self.mu[r] + self.map.offset[r];
+            for l in 0..self.theta.nrows() {
+                u += self.eta[(r, l)] * self.theta[(l, r)];
+            }
+            for k in 0..self.phi.ncols() {
+                let mut rf = 0.0;
+                for b in 0..nb {
+                    rf += self.rho[(k * nb + b, r)] * self.fvals[(k, b)];
+                }
+                u += rf * self.phi[(r, k)];
+            }
+            self.command[r] = u;
+        }
+    }
+}

@@ -1,0 +1,103 @@
+//! Controllers: the two families that produce the desired generalized force and the error
+//! signal for adaptation, and the compensator bank that turns them into actuator commands.
+//!
+//! Both families reduce, at every control step, to the same [`FamilySignals`]:
+//!
+//! | family | `e_a` | `w₀` (χ-weighted part) | `Y` (θ-weighted part) | `B` |
+//! |---|---|---|---|---|
+//! | backstepping (ch. 4–5) | `z₂` | `ω_d = −g₁ − c₂z₂ − fᵀz₁ + β̇` | — | `g₂` |
+//! | Slotine–Li (ch. 6–8) | `s = ė + Λe` | `F − K_d s` | `Y(q,q̇,v,v̇)` | `B(q)` |
+//!
+//! so the desired force is `w_d = w₀ + Y θ*` and the closed loop is, for the true pattern,
+//! `M ṡ + C s + K_d s = B τ − w_d` (Slotine–Li) or `ż₂ = −fᵀz₁ − c₂z₂ + (g₂u − ω_d)`
+//! (backstepping). The bank ([`bank`]) needs nothing else, which is how one bank serves both.
+
+pub mod backstepping;
+pub mod bank;
+pub mod patterns;
+pub mod slotine_li;
+
+use nalgebra::{DMatrix, DVector};
+
+pub use backstepping::Backstepping;
+pub use bank::{AllocationSetup, Bank, BankConfig, StepStats};
+pub use patterns::{build_patterns, Pattern, PatternSpec};
+pub use slotine_li::SlotineLi;
+
+/// A smooth reference per output: `y_d,k(t) = offset_k + amplitude_k sin(ω_k t + φ_k)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    pub offset: Vec<f64>,
+    pub amplitude: Vec<f64>,
+    pub omega: Vec<f64>,
+    pub phase: Vec<f64>,
+}
+
+impl Reference {
+    pub fn constant(values: Vec<f64>) -> Self {
+        let n = values.len();
+        Self { offset: values, amplitude: vec![0.0; n], omega: vec![0.0; n], phase: vec![0.0; n] }
+    }
+    pub fn len(&self) -> usize {
+        self.offset.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.offset.is_empty()
+    }
+    /// y_d, ẏ_d, ÿ_d at t (analytic).
+    pub fn eval(&self, t: f64, y: &mut DVector<f64>, yd: &mut DVector<f64>, ydd: &mut DVector<f64>) {
+        for k in 0..self.len() {
+            let (a, w) = (self.amplitude[k], self.omega[k]);
+            let arg = w * t + self.phase[k];
+            y[k] = self.offset[k] + a * arg.sin();
+            yd[k] = a * w * arg.cos();
+            ydd[k] = -a * w * w * arg.sin();
+        }
+    }
+}
+
+/// What a controller family hands the bank at one step (see the module table).
+#[derive(Debug, Clone)]
+pub struct FamilySignals {
+    /// error signal of the adaptive laws (n)
+    pub e_a: DVector<f64>,
+    /// input matrix at the current state (n × m)
+    pub b: DMatrix<f64>,
+    /// the χ-weighted part of the desired force (n)
+    pub w0: DVector<f64>,
+    /// regressor of the unknown parameters (n × p; p = 0 for backstepping)
+    pub y: DMatrix<f64>,
+    /// output − reference, for metrics (n)
+    pub tracking_error: DVector<f64>,
+    /// the reference y_d (n), for recording
+    pub reference: DVector<f64>,
+}
+
+impl FamilySignals {
+    pub fn zeros(n: usize, m: usize, p: usize) -> Self {
+        Self {
+            e_a: DVector::zeros(n),
+            b: DMatrix::zeros(n, m),
+            w0: DVector::zeros(n),
+            y: DMatrix::zeros(n, p),
+            tracking_error: DVector::zeros(n),
+            reference: DVector::zeros(n),
+        }
+    }
+}
+
+/// The configured controller family.
+#[derive(Debug, Clone)]
+pub enum Family {
+    Backstepping(Backstepping),
+    SlotineLi(SlotineLi),
+}
+
+impl Family {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Family::Backstepping(_) => "backstepping",
+            Family::SlotineLi(_) => "slotine_li",
+        }
+    }
+}

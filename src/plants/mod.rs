@@ -1,0 +1,75 @@
+//! Plant models. A plant knows its physics and the structural forms controllers rely on
+//! (backstepping form, linear parameterization); it knows nothing of controllers.
+//!
+//! Every system is `M(q) q̈ + C(q,q̇) q̇ + G(q) = B(q) τ` in some coordinates, with M symmetric
+//! positive definite and `Ṁ − 2C` skew-symmetric; the tests check both, and the energy balance
+//! `d/dt (T + V) = q̇ᵀ B τ` along simulated trajectories.
+
+pub mod platform_ch4;
+pub mod platform_ch6;
+
+use nalgebra::{DMatrix, DVector};
+
+pub use platform_ch4::PlatformCh4;
+pub use platform_ch6::PlatformCh6;
+
+/// What the simulator needs of a plant. `derivative` must not allocate.
+pub trait Plant: Send + Sync {
+    /// e.g. "platform_ch6"
+    fn name(&self) -> &'static str;
+    fn state_dim(&self) -> usize;
+    fn n_outputs(&self) -> usize;
+    fn n_actuators(&self) -> usize;
+    fn output_names(&self) -> Vec<String>;
+    /// `ẋ = F(x, τ)` with τ the efforts that reached the plant.
+    fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>);
+    /// The controlled outputs y(x).
+    fn output(&self, x: &DVector<f64>, y: &mut DVector<f64>);
+    /// The input matrix the controller sees (B for Lagrangian plants, g₂ for backstepping ones).
+    fn input_matrix(&self, x: &DVector<f64>, b: &mut DMatrix<f64>);
+    /// Mechanical energy T + V.
+    fn energy(&self, x: &DVector<f64>) -> f64;
+    /// Power delivered by the actuators, `q̇ᵀ (generalized force of τ)`.
+    fn input_power(&self, x: &DVector<f64>, tau: &DVector<f64>) -> f64;
+    /// The state with the outputs at `y0` and every velocity zero; Err names what is impossible.
+    fn initial_state(&self, y0: &[f64], ydot0: &[f64]) -> Result<DVector<f64>, String>;
+    fn as_backstepping(&self) -> Option<&dyn BacksteppingModel> {
+        None
+    }
+    fn as_lagrangian(&self) -> Option<&dyn LagrangianModel> {
+        None
+    }
+}
+
+/// The backstepping form of thesis ch. 4–5: `ẋ₁ = f(x₁) x₂`, `ẋ₂ = g₁(x) + g₂(x) u`, `y = x₁`.
+pub trait BacksteppingModel: Send + Sync {
+    fn n(&self) -> usize;
+    fn m(&self) -> usize;
+    fn split(&self, x: &DVector<f64>, x1: &mut DVector<f64>, x2: &mut DVector<f64>);
+    /// f(x₁)
+    fn f(&self, x1: &DVector<f64>, f: &mut DMatrix<f64>);
+    /// f(x₁)⁻¹
+    fn f_inv(&self, x1: &DVector<f64>, f_inv: &mut DMatrix<f64>);
+    /// d/dt f(x₁)⁻¹ along ẋ₁ = f(x₁) x₂
+    fn f_inv_dot(&self, x1: &DVector<f64>, x2: &DVector<f64>, out: &mut DMatrix<f64>);
+    fn g1(&self, x: &DVector<f64>, g1: &mut DVector<f64>);
+    fn g2(&self, x: &DVector<f64>, g2: &mut DMatrix<f64>);
+}
+
+/// A Lagrangian model with linear parameterization (thesis ch. 6–8):
+/// `M v̇ + C v + G = Y(q,q̇,v,v̇) θ* + F(q,q̇,v,v̇)`, with θ* unknown to the controller.
+pub trait LagrangianModel: Send + Sync {
+    fn n(&self) -> usize;
+    fn m(&self) -> usize;
+    /// number of unknown parameters
+    fn p(&self) -> usize;
+    fn param_names(&self) -> Vec<String>;
+    fn split(&self, x: &DVector<f64>, q: &mut DVector<f64>, qd: &mut DVector<f64>);
+    fn mass(&self, q: &DVector<f64>, m: &mut DMatrix<f64>);
+    fn coriolis(&self, q: &DVector<f64>, qd: &DVector<f64>, c: &mut DMatrix<f64>);
+    fn gravity(&self, q: &DVector<f64>, g: &mut DVector<f64>);
+    fn input(&self, q: &DVector<f64>, b: &mut DMatrix<f64>);
+    fn regressor(&self, q: &DVector<f64>, qd: &DVector<f64>, v: &DVector<f64>, vd: &DVector<f64>, y: &mut DMatrix<f64>, f: &mut DVector<f64>);
+    /// θ*, for tests and reports only — a controller must not read it.
+    fn true_params(&self) -> DVector<f64>;
+}
