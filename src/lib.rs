@@ -1,1 +1,15 @@
-pub fn _x(){}
+//! # afc — adaptive actuator-failure compensation for redundant robots
+//!
+//! See the module docs for the mathematics: [`plants`] (models), [`failures`] (failure
+//! signals and patterns), [`control`] (the compensator bank and its adaptive laws), [`sim`]
+//! (the digital control loop), [`scenario`] (TOML scenarios), [`record`] (MCAP and metrics).
+
+pub mod record;
+pub mod failures;
+pub mod plants;
+pub mod control;
+pub mod sim;
+pub mod metrics;
+pub mod scenario;
+pub mod builtin;
+pub mod report;

@@ -1,1 +1,206 @@
-fn main(){}
+//! `afc` — run, compare and list adaptive failure-compensation scenarios.
+//!
+//! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed.
+
+use afc::builtin;
+use afc::metrics::Summary;
+use afc::record::mcap::McapRecorder;
+use afc::record::Recorder;
+use afc::scenario::{self, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "afc", version, about = "Adaptive actuator-failure compensation for redundant robots: fixed vs QP allocation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario: metrics table, MCAP log, optional JSON summary.
+    Run {
+        /// scenario file, or the name of a built-in scenario (see `afc list`)
+        scenario: String,
+        #[arg(long, value_enum)]
+        allocation: Option<Alloc>,
+        #[arg(long, value_enum)]
+        solver: Option<Solver>,
+        /// output directory (default runs/<scenario>/)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// print the summary as JSON on stdout (the table goes to stderr)
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a scenario with fixed and with QP allocation and show them side by side.
+    Compare {
+        scenario: String,
+        #[arg(long, value_enum)]
+        solver: Option<Solver>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// print {"fixed": <summary>, "qp": <summary>} on stdout
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the built-in scenarios (and any others in ./scenarios).
+    List,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Alloc {
+    Fixed,
+    Qp,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Solver {
+    Auto,
+    Clarabel,
+}
+
+enum Failure {
+    Input(String),
+    Run(String),
+}
+
+impl From<ScenarioError> for Failure {
+    fn from(e: ScenarioError) -> Self {
+        Failure::Input(e.to_string())
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => compare(builtin::DEFAULT_SCENARIO, None, None, false),
+        Some(Command::Run { scenario, allocation, solver, out, json }) => run(&scenario, allocation, solver, out, json),
+        Some(Command::Compare { scenario, solver, out, json }) => compare(&scenario, solver, out, json),
+        Some(Command::List) => list(),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Input(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// A path to a file, or a built-in name.
+fn load(arg: &str) -> Result<Scenario, Failure> {
+    let path = Path::new(arg);
+    if path.exists() {
+        return Ok(scenario::load(path)?);
+    }
+    let stem = arg.strip_suffix(".toml").unwrap_or(arg);
+    let stem = Path::new(stem).file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    match builtin::find(&stem) {
+        Some(text) if !arg.contains('/') || arg.starts_with("scenarios/") => Ok(scenario::parse(&stem, &format!("scenarios/{stem}.toml"), text)?),
+        _ => Err(Failure::Input(format!("{arg}: no such file, and no built-in scenario of that name (see `afc list`)"))),
+    }
+}
+
+fn overrides(allocation: Option<AllocationMode>, solver: Option<Solver>) -> Overrides {
+    Overrides {
+        allocation,
+        solver: solver.map(|s| match s {
+            Solver::Auto => SolverChoice::Auto,
+            Solver::Clarabel => SolverChoice::Clarabel,
+        }),
+    }
+}
+
+/// Builds and runs one configuration, writing `<out>/<mode>.mcap` atomically.
+fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path) -> Result<(Summary, Vec<String>), Failure> {
+    let mut built = sc.build(ov)?;
+    let mode = sc.mode(ov).name();
+    let mcap_path = out_dir.join(format!("{mode}.mcap"));
+    let mut mcap = McapRecorder::new(&mcap_path, built.record_period);
+    let outcome = {
+        let mut recorders: [&mut dyn Recorder; 2] = [&mut built.metrics, &mut mcap];
+        built.simulation.run(&built.info, &mut recorders)
+    }
+    .map_err(|e| Failure::Run(format!("{} ({mode}): {e}", sc.path)))?;
+    let mut summary = built.metrics.summary(built.patterns_left_out.clone());
+    summary.wall_time_s = outcome.wall_time_s;
+    summary.outputs.mcap = Some(mcap_path.display().to_string());
+    Ok((summary, built.patterns_left_out))
+}
+
+fn default_out(sc: &Scenario, out: Option<PathBuf>) -> PathBuf {
+    out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name))
+}
+
+fn run(arg: &str, allocation: Option<Alloc>, solver: Option<Solver>, out: Option<PathBuf>, json: bool) -> Result<(), Failure> {
+    let sc = load(arg)?;
+    let alloc = allocation.map(|a| match a {
+        Alloc::Fixed => AllocationMode::Fixed,
+        Alloc::Qp => AllocationMode::Qp,
+    });
+    let out = default_out(&sc, out);
+    let (summary, notes) = execute(&sc, overrides(alloc, solver), &out)?;
+    let table = afc::report::table(&sc.file.description, &[&summary], &notes);
+    if json {
+        eprint!("{table}");
+        println!("{}", serde_json::to_string_pretty(&summary).expect("summary serializes"));
+    } else {
+        print!("{table}");
+    }
+    Ok(())
+}
+
+fn compare(arg: &str, solver: Option<Solver>, out: Option<PathBuf>, json: bool) -> Result<(), Failure> {
+    let sc = load(arg)?;
+    let out = default_out(&sc, out);
+    // Two independent runs, one per core.
+    let (fixed, qp) = std::thread::scope(|s| {
+        let f = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Fixed), solver), &out));
+        let q = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Qp), solver), &out));
+        (f.join().expect("fixed run thread"), q.join().expect("qp run thread"))
+    });
+    let (fixed, notes) = fixed?;
+    let (qp, _) = qp?;
+    let table = afc::report::table(&sc.file.description, &[&fixed, &qp], &notes);
+    if json {
+        eprint!("{table}");
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "fixed": fixed, "qp": qp })).expect("summary serializes"));
+    } else {
+        print!("{table}");
+    }
+    Ok(())
+}
+
+fn list() -> Result<(), Failure> {
+    let mut rows: Vec<(String, String)> = Vec::new();
+    for (name, text) in builtin::SCENARIOS {
+        let sc = scenario::parse(name, &format!("scenarios/{name}.toml"), text)?;
+        rows.push((name.to_string(), sc.file.description.clone()));
+    }
+    if let Ok(dir) = std::fs::read_dir("scenarios") {
+        let mut extra: Vec<PathBuf> = dir.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+        extra.sort();
+        for p in extra {
+            let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            if rows.iter().any(|(n, _)| *n == stem) {
+                continue;
+            }
+            match scenario::load(&p) {
+                Ok(sc) => rows.push((stem, sc.file.description.clone())),
+                Err(e) => rows.push((stem, format!("(invalid: {e})"))),
+            }
+        }
+    }
+    let width = rows.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
+    for (n, d) in rows {
+        println!("{n:width$}  {d}");
+    }
+    Ok(())
+}

@@ -1,9 +1,12 @@
 //! An independent KKT check of an allocation, computed from the primal solution alone.
 //!
-//! Rows within `active_tol` (relative) of a bound count as active. The force multiplier λ is
-//! recovered from the free rows' stationarity `w_j(u_j − u_p,j) = b_jᵀλ` by least squares when
-//! the free columns have rank n (then the demand must be met: `ξ = 0`), or set to `ρ_s ξ` when
-//! they do not (the unattainable, slack-regularized case). The report holds relative residuals.
+//! Rows within `active_tol` (relative) of a bound count as active. Two readings of optimality
+//! are checked and the better one is reported:
+//! * *attainable*: the demand is met (`ξ = 0`) and λ is recovered from the free rows'
+//!   stationarity `w_j(u_j − u_p,j) = b_jᵀλ` by least squares (needs rank-n free columns);
+//! * *unattainable*: the slack QP's own multiplier `λ = ρ_s ξ`.
+//!
+//! A wrong solution fails both. The report holds relative residuals.
 
 use crate::linalg::{cholesky_in_place, cholesky_solve_in_place, MAX_N};
 use crate::Bounds;
@@ -18,9 +21,9 @@ pub struct KktReport {
     pub primal: f64,
     /// largest wrong-sign bound multiplier, relative to the size of its terms.
     pub dual: f64,
-    /// `‖ξ‖∞ / (1 + ‖d‖∞)` when the free columns have rank n (the demand must be met), else 0.
+    /// `‖ξ‖∞ / (1 + ‖d‖∞)` in the attainable reading (the demand must be met), else 0.
     pub force: f64,
-    /// whether the free columns were rank deficient (unattainable demand)
+    /// which reading fitted: the slack QP's (demand unattainable) or the exact one
     pub unattainable: bool,
 }
 
@@ -57,28 +60,43 @@ pub fn kkt_residuals(
             state[j] = -1;
         }
     }
-    // Normal equations of the free rows: (Σ b_j b_jᵀ) λ = Σ b_j w_j δ_j.
-    let mut gram = DMatrix::zeros(n, n);
-    let mut rhs = vec![0.0; n];
-    for j in 0..h {
-        if state[j] != 0 {
-            continue;
-        }
-        for r in 0..n {
-            rhs[r] += b[(r, j)] * w[j] * delta[j];
-            for c in 0..n {
-                gram[(r, c)] += b[(r, j)] * b[(c, j)];
-            }
-        }
-    }
-    let full_rank = cholesky_in_place(&mut gram, n);
-    let lambda: DVector<f64> = if full_rank {
-        cholesky_solve_in_place(&gram, n, &mut rhs);
-        DVector::from_vec(rhs)
+    let exact = report(b, w, &delta, &xi, demand, &state, primal, None);
+    let slack = report(b, w, &delta, &xi, demand, &state, primal, Some(&xi * slack_weight));
+    if slack.worst() < exact.worst() {
+        slack
     } else {
-        &xi * slack_weight
+        exact
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report(b: &DMatrix<f64>, w: &DVector<f64>, delta: &DVector<f64>, xi: &DVector<f64>, demand: &DVector<f64>, state: &[i8], primal: f64, slack_lambda: Option<DVector<f64>>) -> KktReport {
+    let (n, h) = b.shape();
+    let unattainable = slack_lambda.is_some();
+    let (lambda, force) = match slack_lambda {
+        Some(l) => (l, 0.0),
+        None => {
+            // Normal equations of the free rows: (Σ b_j b_jᵀ) λ = Σ b_j w_j δ_j.
+            let mut gram = DMatrix::zeros(n, n);
+            let mut rhs = vec![0.0; n];
+            for j in 0..h {
+                if state[j] != 0 {
+                    continue;
+                }
+                for r in 0..n {
+                    rhs[r] += b[(r, j)] * w[j] * delta[j];
+                    for c in 0..n {
+                        gram[(r, c)] += b[(r, j)] * b[(c, j)];
+                    }
+                }
+            }
+            if !cholesky_in_place(&mut gram, n) {
+                return KktReport { stationarity: f64::INFINITY, primal, dual: 0.0, force: f64::INFINITY, unattainable: false };
+            }
+            cholesky_solve_in_place(&gram, n, &mut rhs);
+            (DVector::from_vec(rhs), xi.amax() / (1.0 + demand.amax()))
+        }
     };
-    let force = if full_rank { xi.amax() / (1.0 + demand.amax()) } else { 0.0 };
     // One scale for the whole problem: the largest term of the stationarity equations.
     let mut terms = vec![(0.0, 0.0); h];
     let mut scale = 1e-300f64;
@@ -98,5 +116,5 @@ pub fn kkt_residuals(
             _ => dual = dual.max(nu / scale),
         }
     }
-    KktReport { stationarity, primal: primal.max(0.0), dual: dual.max(0.0), force, unattainable: !full_rank }
+    KktReport { stationarity, primal: primal.max(0.0), dual: dual.max(0.0), force, unattainable }
 }

@@ -36,10 +36,12 @@
 //!   A_Fr = W_Fr⁻¹ B_Frᵀ G⁻¹,          o_Fr = u_p,Fr − A_Fr (B_S u_S + B_Fr u_p,Fr)
 //! ```
 //!
-//! When `B_Fr` has rank n the demand is met exactly (`ξ = 0`, the limit `ρ_s → ∞` of the QP),
-//! and `A_Fr` is exactly the weighted pseudo-inverse — so with no bound active the QP map *is*
-//! the fixed `pinv` map (both use [`weighted_pinv_into`]). When `B_Fr` is rank deficient the
-//! demand is unattainable and the ρ_s-regularized map gives the least-violation solution.
+//! When the demand is attainable (some `u` in the box has `B u = d`) the solution meets it
+//! exactly — the limit `ρ_s → ∞`, `ξ = 0` — and `A_Fr` is exactly the weighted pseudo-inverse
+//! (no regularization), so with no bound active the QP map *is* the fixed `pinv` map (both use
+//! [`weighted_pinv_into`]). When it is not attainable the solution is that of the QP with the
+//! finite slack weight ρ_s, and every free set uses the ρ_s-regularized map. Attainability is
+//! decided by Clarabel's first stage (hard equality `B u = d`: infeasible ⇔ unattainable).
 //! The candidate `S` is optimal iff (KKT, sufficient by convexity)
 //!
 //! ```text
@@ -47,9 +49,11 @@
 //! ```
 //!
 //! The allocator first checks the interior candidate `S = ∅` (closed form; skipped when
-//! [`QpSettings::force_solver`] is set), otherwise solves with Clarabel, reads the active set off
-//! its solution and *polishes* it: re-solves the free rows exactly by the formula above and
-//! verifies the KKT conditions. Every returned solution is therefore consistent with its
+//! [`QpSettings::force_solver`] is set), otherwise solves with Clarabel — stage 1 with the hard
+//! equality, stage 2 (slack eliminated) only when stage 1 is infeasible — reads the active set
+//! off its solution and *polishes* it: re-solves the free rows exactly by the formula above,
+//! verifies the KKT conditions and, if a borderline row is misclassified, corrects the set with
+//! primal–dual active-set steps. Every returned solution is therefore consistent with its
 //! [`LocalMap`] to rounding. When Clarabel does not return `Solved` (or its active set fails
 //! verification) a counted fallback runs: clip-and-refix ([`SolvePath::Fallback`]).
 //!

@@ -87,6 +87,13 @@ impl LocalMap {
         u.gemv(1.0, &self.map, d, 1.0);
     }
 
+    /// Copies another map of the same shape without allocating.
+    pub fn copy_from(&mut self, other: &LocalMap) {
+        self.map.copy_from(&other.map);
+        self.offset.copy_from(&other.offset);
+        self.rows.copy_from_slice(&other.rows);
+    }
+
     pub fn active_count(&self) -> usize {
         self.rows.iter().filter(|r| r.is_active()).count()
     }

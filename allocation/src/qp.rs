@@ -99,6 +99,9 @@ pub struct QpAllocator {
     /// slack eliminated, weight ρ_s: the least-violation answer when it is not
     slack: ClarabelStage,
     raw: DVector<f64>,
+    /// the demand is known to be unattainable (stage 1 found no solution): every free set is
+    /// solved with the ρ_s-regularized map, i.e. the slack QP exactly
+    slack_mode: bool,
     // workspaces
     rows: Vec<RowState>,
     free: Vec<bool>,
@@ -163,6 +166,7 @@ impl QpAllocator {
             exact,
             slack,
             raw: DVector::zeros(h),
+            slack_mode: false,
             rows: vec![RowState::Free; h],
             free: vec![true; h],
             g: DMatrix::zeros(n, n),
@@ -213,6 +217,7 @@ impl QpAllocator {
         self.counters.solves += 1;
         self.solution.clarabel_status = None;
         self.solution.clarabel_iterations = 0;
+        self.slack_mode = false;
 
         if !self.settings.force_solver {
             self.rows.iter_mut().for_each(|r| *r = RowState::Free);
@@ -233,6 +238,7 @@ impl QpAllocator {
             status = self.slack.solve(&self.b, &self.demand, &self.bounds, &self.preferred, &self.weights, &self.finite_upper, &self.finite_lower, self.settings.slack_weight);
             iterations += self.slack.solver.info.iterations;
             stage_is_exact = false;
+            self.slack_mode = true;
         }
         self.solution.clarabel_status = Some(status);
         self.solution.clarabel_iterations = iterations;
@@ -307,6 +313,16 @@ impl QpAllocator {
         true
     }
 
+    /// The local map at a prescribed active set (rows at a bound are pinned there, the others
+    /// solved exactly), for callers that must keep rows inside the box after evaluating the
+    /// map with their own per-row data. Updates [`solution`](Self::solution) to that point,
+    /// which is feasible for the pinned rows but need not be the QP optimum.
+    pub fn remap(&mut self, rows: &[RowState]) -> &LocalMap {
+        self.rows.copy_from_slice(rows);
+        self.solve_free_rows();
+        &self.local
+    }
+
     /// Polishes Clarabel's active set: evaluates it exactly and, while the KKT verification
     /// fails, applies primal–dual active-set corrections (fix free rows that leave the box at
     /// the violated bound; release active rows whose multiplier has the wrong sign). Clarabel's
@@ -349,8 +365,8 @@ impl QpAllocator {
             self.free[j] = !self.rows[j].is_active();
             self.local.rows[j] = self.rows[j];
         }
-        let mut unattainable = false;
-        if !weighted_pinv_into(&self.b, &self.weights, &self.free, 0.0, &mut self.g, &mut self.local.map) {
+        let mut unattainable = self.slack_mode;
+        if self.slack_mode || !weighted_pinv_into(&self.b, &self.weights, &self.free, 0.0, &mut self.g, &mut self.local.map) {
             unattainable = true;
             let reg = 1.0 / self.settings.slack_weight;
             let ok = weighted_pinv_into(&self.b, &self.weights, &self.free, reg, &mut self.g, &mut self.local.map);

@@ -107,10 +107,9 @@ fn kkt_holds_on_random_problems_and_agrees_with_clarabel() {
         assert_eq!(fsol.path, SolvePath::Clarabel, "case {case}: {:?}", fsol.clarabel_status);
         let scale = 1.0 + sol.u.amax();
         assert!((&fsol.u - &sol.u).amax() <= 1e-6 * scale, "case {case}: forced clarabel differs");
-        if !sol.unattainable {
-            let raw = forced.clarabel_raw();
-            assert!((raw - &sol.u).amax() <= 1e-6 * scale, "case {case} ({kind:?}): raw clarabel {raw} vs {}", sol.u);
-        }
+        let raw = forced.clarabel_raw();
+        assert!((raw - &sol.u).amax() <= 1e-6 * scale, "case {case} ({kind:?}): raw clarabel {raw} vs {}", sol.u);
+        assert_eq!(rep.unattainable, sol.unattainable, "case {case}: the KKT reading must match the allocator's");
     }
     // The sample must exercise every regime, or the test proves less than it claims.
     assert!(counts[0] > 100 && counts[1] > 300, "paths {counts:?}");

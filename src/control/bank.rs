@@ -90,6 +90,8 @@ pub struct StepStats {
     pub qp_solves: u32,
     pub clarabel_solves: u32,
     pub fallbacks: u32,
+    /// times a compensator had to pin rows its per-row estimates pushed out of the room
+    pub pinned: u32,
 }
 
 enum Allocator {
@@ -115,6 +117,8 @@ struct Compensator {
     fvals: DMatrix<f64>,
     command: DVector<f64>,
     demand: DVector<f64>,
+    /// scratch for pinning rows (QP mode)
+    pin_rows: Vec<RowState>,
 }
 
 /// The bank of compensators and its adaptive laws. All storage is allocated in [`Bank::new`].
@@ -138,6 +142,19 @@ pub struct Bank {
     order: Vec<usize>,
     is_qp: bool,
     first_step: bool,
+}
+
+/// The fixed allocator of one pattern, with the rule's global actuator numbers translated to
+/// the pattern's healthy columns.
+pub fn fixed_allocator(pat: &Pattern, rule: &FixedRuleSpec, weights: &[f64], n: usize) -> Result<FixedAllocator, String> {
+    let h = pat.healthy.len();
+    let local = |j: usize| pat.healthy.iter().position(|&x| x == j).ok_or_else(|| format!("pattern {}: the rule uses actuator {} which this pattern treats as failed", pat.name, j + 1));
+    let rule = match rule {
+        FixedRuleSpec::Pinv => FixedRule::Pinv(DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]))),
+        FixedRuleSpec::Select(s) => FixedRule::Select(s.iter().map(|&j| local(j)).collect::<Result<_, _>>()?),
+        FixedRuleSpec::Share(groups) => FixedRule::Share(groups.iter().map(|g| g.iter().map(|&j| local(j)).collect::<Result<Vec<_>, _>>()).collect::<Result<_, _>>()?),
+    };
+    FixedAllocator::new(rule, n, h).map_err(|e| format!("pattern {}: {e}", pat.name))
 }
 
 fn hull0(b: (f64, f64)) -> (f64, f64) {
@@ -165,23 +182,8 @@ impl Bank {
         for (i, pat) in patterns.into_iter().enumerate() {
             let h = pat.healthy.len();
             let nf = pat.failed.len();
-            let local = |j: usize| pat.healthy.iter().position(|&x| x == j);
             let allocator = match &setup {
-                AllocationSetup::Fixed { rules, weights } => {
-                    let rule = match &rules[i] {
-                        FixedRuleSpec::Pinv => FixedRule::Pinv(DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]))),
-                        FixedRuleSpec::Select(s) => FixedRule::Select(
-                            s.iter().map(|&j| local(j).ok_or_else(|| format!("pattern {}: select lists actuator {} which this pattern treats as failed", pat.name, j + 1))).collect::<Result<_, _>>()?,
-                        ),
-                        FixedRuleSpec::Share(groups) => FixedRule::Share(
-                            groups
-                                .iter()
-                                .map(|g| g.iter().map(|&j| local(j).ok_or_else(|| format!("pattern {}: share lists actuator {} which this pattern treats as failed", pat.name, j + 1))).collect::<Result<Vec<_>, _>>())
-                                .collect::<Result<_, _>>()?,
-                        ),
-                    };
-                    Allocator::Fixed(FixedAllocator::new(rule, n, h).map_err(|e| format!("pattern {}: {e}", pat.name))?)
-                }
+                AllocationSetup::Fixed { rules, weights } => Allocator::Fixed(fixed_allocator(&pat, &rules[i], weights, n)?),
                 AllocationSetup::Qp { weights, lower, upper, rate, settings, .. } => {
                     let w = DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]));
                     // A side of the box is finite when the limit or the rate limit is.
@@ -212,6 +214,7 @@ impl Bank {
                 fvals: DMatrix::zeros(nf, nb),
                 command: DVector::zeros(h),
                 demand: DVector::zeros(n),
+                pin_rows: vec![RowState::Free; h],
                 pattern: pat,
             });
             allocators.push(allocator);
@@ -353,11 +356,33 @@ impl Bank {
             if sol.path == SolvePath::Fallback {
                 stats.fallbacks += 1;
             }
-            let lm = qp.local_map();
-            c.map.map.copy_from(&lm.map);
-            c.map.offset.copy_from(&lm.offset);
-            c.map.rows.copy_from_slice(&lm.rows);
+            c.map.copy_from(qp.local_map());
             c.evaluate_rows(sig);
+            // Per-row estimates can push a free row slightly past the room the QP respected;
+            // pin such rows at the bound and re-map the rest, until every row fits.
+            for _ in 0..c.pattern.healthy.len() {
+                let mut pinned = false;
+                for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                    if c.map.rows[r] != RowState::Free {
+                        continue;
+                    }
+                    let (lo, hi) = (self.room.lower[j], self.room.upper[j]);
+                    if c.command[r] > hi {
+                        c.map.rows[r] = RowState::AtUpper;
+                        pinned = true;
+                    } else if c.command[r] < lo {
+                        c.map.rows[r] = RowState::AtLower;
+                        pinned = true;
+                    }
+                }
+                if !pinned {
+                    break;
+                }
+                stats.pinned += 1;
+                c.pin_rows.copy_from_slice(&c.map.rows);
+                c.map.copy_from(qp.remap(&c.pin_rows));
+                c.evaluate_rows(sig);
+            }
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
                 tau_c[j] += c.command[r];
                 self.room.lower[j] -= c.command[r];

@@ -1,0 +1,20 @@
+//! The scenarios shipped with afc, compiled into the binary so `afc list`, `afc run NAME` and
+//! the no-argument default work from any directory.
+
+/// (file stem, text)
+pub const SCENARIOS: &[(&str, &str)] = &[
+    ("ch4_lock_in_place", include_str!("../scenarios/ch4_lock_in_place.toml")),
+    ("ch4_sinusoidal", include_str!("../scenarios/ch4_sinusoidal.toml")),
+    ("ch4_lock_in_place_limited", include_str!("../scenarios/ch4_lock_in_place_limited.toml")),
+    ("ch6_lock_in_place", include_str!("../scenarios/ch6_lock_in_place.toml")),
+    ("ch6_square_constant_basis", include_str!("../scenarios/ch6_square_constant_basis.toml")),
+    ("ch6_square_wave_basis", include_str!("../scenarios/ch6_square_wave_basis.toml")),
+    ("ch6_lock_in_place_limited", include_str!("../scenarios/ch6_lock_in_place_limited.toml")),
+];
+
+/// What `afc` with no arguments compares: a limit-aware scenario.
+pub const DEFAULT_SCENARIO: &str = "ch6_lock_in_place_limited";
+
+pub fn find(name: &str) -> Option<&'static str> {
+    SCENARIOS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}

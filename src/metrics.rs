@@ -1,0 +1,378 @@
+//! Run metrics (DESIGN §5): a [`Recorder`] that keeps running sums and, at the end, the
+//! [`Summary`] the CLI prints as a table and as JSON.
+//!
+//! * tracking error: `‖y − y_d‖₂` in output units; RMS, peak and final over the run and per
+//!   segment, segments split at every failure start and end;
+//! * settling time of a segment: the time from the segment's start after which the error
+//!   stays within `max(SETTLE_FRACTION · segment peak, SETTLE_ABS)` to the segment's end,
+//!   `None` when the last sample is outside;
+//! * `saturation_fraction`: share of steps at which the plant clipped a healthy command;
+//!   `limit_fraction`: share of steps with a healthy actuator at one of its limits;
+//! * `force_error_rms`: RMS over steps of `‖B (τ_applied − τ_commanded)‖` on healthy actuators;
+//! * allocation latency per step: median, p99, max (nearest-rank percentiles);
+//! * per actuator peak and RMS of the applied effort; per pattern the ranges of χ, θ, ρ and
+//!   whether they stayed inside their boxes.
+
+use crate::record::{Recorder, RecordError, RunInfo, StepView};
+use serde::Serialize;
+
+pub const SETTLE_FRACTION: f64 = 0.05;
+pub const SETTLE_ABS: f64 = 1e-3;
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ErrorStats {
+    pub rms: f64,
+    pub peak: f64,
+    #[serde(rename = "final")]
+    pub last: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Segment {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub rms: f64,
+    pub peak: f64,
+    #[serde(rename = "final")]
+    pub last: f64,
+    pub settling_time_s: Option<f64>,
+    pub settle_tolerance: f64,
+    pub saturation_fraction: f64,
+    pub force_error_rms: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Latency {
+    pub median: u64,
+    pub p99: u64,
+    pub max: u64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ActuatorEffort {
+    pub actuator: usize,
+    pub peak: f64,
+    pub rms: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Range {
+    pub min: f64,
+    pub max: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PatternEstimates {
+    pub name: String,
+    pub chi: Range,
+    pub chi_final_mean: f64,
+    pub theta: Vec<Range>,
+    pub rho: Option<Range>,
+    pub inside_boxes: bool,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Outputs {
+    pub mcap: Option<String>,
+}
+
+/// The machine-readable summary of one run. These keys stay stable; more may be added.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    pub scenario: String,
+    pub system: String,
+    pub allocation: String,
+    pub family: String,
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub tracking: ErrorStats,
+    pub segments: Vec<Segment>,
+    pub saturation_fraction: f64,
+    pub limit_fraction: f64,
+    pub force_error_rms: f64,
+    pub allocation_latency_ns: Latency,
+    pub qp_solves: u64,
+    pub clarabel_solves: u64,
+    pub solver_fallbacks: u64,
+    pub patterns: Vec<String>,
+    pub patterns_left_out: Vec<String>,
+    pub effort: Vec<ActuatorEffort>,
+    pub estimates: Vec<PatternEstimates>,
+    pub estimates_inside_boxes: bool,
+    pub outputs: Outputs,
+}
+
+struct SegmentAcc {
+    start: f64,
+    end: f64,
+    sum_sq: f64,
+    peak: f64,
+    last: f64,
+    count: u64,
+    clipped: u64,
+    force_sq: f64,
+    /// error samples of this segment, for the settling time
+    samples: Vec<(f64, f64)>,
+}
+
+/// Accumulates the metrics of a run. Construct with the segment boundaries and the boxes.
+pub struct MetricsRecorder {
+    boundaries: Vec<f64>,
+    duration: f64,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    theta_box: Vec<(f64, f64)>,
+    info: Option<RunInfo>,
+    segs: Vec<SegmentAcc>,
+    seg: usize,
+    sum_sq: f64,
+    peak: f64,
+    last: f64,
+    steps: u64,
+    clipped: u64,
+    at_limit: u64,
+    force_sq: f64,
+    latencies: Vec<u64>,
+    clarabel: u64,
+    fallbacks: u64,
+    effort_peak: Vec<f64>,
+    effort_sq: Vec<f64>,
+    chi_range: Vec<(f64, f64)>,
+    chi_final: Vec<f64>,
+    theta_range: Vec<Vec<(f64, f64)>>,
+    rho_range: Vec<(f64, f64)>,
+    inside: Vec<bool>,
+    rho_boxes: Vec<Vec<(f64, f64)>>,
+}
+
+impl MetricsRecorder {
+    /// `boundaries`: failure event times inside (0, duration); `lower`/`upper`: actuator limits
+    /// (for `limit_fraction`); boxes as returned by `Bank::estimate_boxes`.
+    pub fn new(boundaries: Vec<f64>, duration: f64, lower: Vec<f64>, upper: Vec<f64>, theta_box: Vec<(f64, f64)>, rho_boxes: Vec<Vec<(f64, f64)>>) -> Self {
+        let mut edges = vec![0.0];
+        edges.extend(boundaries.iter().copied());
+        edges.push(duration);
+        let segs = edges
+            .windows(2)
+            .map(|w| SegmentAcc { start: w[0], end: w[1], sum_sq: 0.0, peak: 0.0, last: 0.0, count: 0, clipped: 0, force_sq: 0.0, samples: Vec::new() })
+            .collect();
+        Self {
+            boundaries,
+            duration,
+            lower,
+            upper,
+            theta_box,
+            info: None,
+            segs,
+            seg: 0,
+            sum_sq: 0.0,
+            peak: 0.0,
+            last: 0.0,
+            steps: 0,
+            clipped: 0,
+            at_limit: 0,
+            force_sq: 0.0,
+            latencies: Vec::new(),
+            clarabel: 0,
+            fallbacks: 0,
+            effort_peak: Vec::new(),
+            effort_sq: Vec::new(),
+            chi_range: Vec::new(),
+            chi_final: Vec::new(),
+            theta_range: Vec::new(),
+            rho_range: Vec::new(),
+            inside: Vec::new(),
+            rho_boxes,
+        }
+    }
+
+    pub fn boundaries(&self) -> &[f64] {
+        &self.boundaries
+    }
+
+    /// The summary; `wall_time_s` and `mcap` are filled in by the caller.
+    pub fn summary(&self, patterns_left_out: Vec<String>) -> Summary {
+        let info = self.info.as_ref().expect("begin was called");
+        let steps = self.steps.max(1) as f64;
+        let mut lat = self.latencies.clone();
+        lat.sort_unstable();
+        let pct = |q: f64| -> u64 {
+            if lat.is_empty() {
+                0
+            } else {
+                let rank = ((q * lat.len() as f64).ceil() as usize).clamp(1, lat.len());
+                lat[rank - 1]
+            }
+        };
+        let segments = self
+            .segs
+            .iter()
+            .filter(|s| s.count > 0)
+            .map(|s| {
+                let tol = (SETTLE_FRACTION * s.peak).max(SETTLE_ABS);
+                let settling = if s.last > tol {
+                    None
+                } else {
+                    // last sample outside the band; settled from the sample after it
+                    let idx = s.samples.iter().rposition(|&(_, e)| e > tol);
+                    Some(match idx {
+                        None => 0.0,
+                        Some(i) => s.samples.get(i + 1).map_or(s.end, |&(t, _)| t) - s.start,
+                    })
+                };
+                Segment {
+                    start_s: s.start,
+                    end_s: s.end,
+                    rms: (s.sum_sq / s.count as f64).sqrt(),
+                    peak: s.peak,
+                    last: s.last,
+                    settling_time_s: settling,
+                    settle_tolerance: tol,
+                    saturation_fraction: s.clipped as f64 / s.count as f64,
+                    force_error_rms: (s.force_sq / s.count as f64).sqrt(),
+                }
+            })
+            .collect();
+        let estimates: Vec<PatternEstimates> = info
+            .patterns
+            .iter()
+            .enumerate()
+            .map(|(i, p)| PatternEstimates {
+                name: p.name.clone(),
+                chi: Range { min: self.chi_range[i].0, max: self.chi_range[i].1 },
+                chi_final_mean: self.chi_final[i],
+                theta: self.theta_range[i].iter().map(|r| Range { min: r.0, max: r.1 }).collect(),
+                rho: if p.failed.is_empty() { None } else { Some(Range { min: self.rho_range[i].0, max: self.rho_range[i].1 }) },
+                inside_boxes: self.inside[i],
+            })
+            .collect();
+        let is_qp = info.allocation == "qp";
+        Summary {
+            scenario: info.scenario.clone(),
+            system: info.system.clone(),
+            allocation: info.allocation.clone(),
+            family: info.family.clone(),
+            steps: self.steps,
+            sim_time_s: self.steps as f64 * info.sample_period,
+            wall_time_s: 0.0,
+            tracking: ErrorStats { rms: (self.sum_sq / steps).sqrt(), peak: self.peak, last: self.last },
+            segments,
+            saturation_fraction: self.clipped as f64 / steps,
+            limit_fraction: self.at_limit as f64 / steps,
+            force_error_rms: (self.force_sq / steps).sqrt(),
+            allocation_latency_ns: Latency { median: pct(0.5), p99: pct(0.99), max: lat.last().copied().unwrap_or(0) },
+            qp_solves: if is_qp { self.steps * info.patterns.len() as u64 } else { 0 },
+            clarabel_solves: self.clarabel,
+            solver_fallbacks: self.fallbacks,
+            patterns: info.patterns.iter().map(|p| p.name.clone()).collect(),
+            patterns_left_out,
+            effort: (0..self.effort_peak.len()).map(|j| ActuatorEffort { actuator: j + 1, peak: self.effort_peak[j], rms: (self.effort_sq[j] / steps).sqrt() }).collect(),
+            estimates_inside_boxes: self.inside.iter().all(|&b| b),
+            estimates,
+            outputs: Outputs { mcap: None },
+        }
+    }
+}
+
+fn widen(r: &mut (f64, f64), x: f64) {
+    r.0 = r.0.min(x);
+    r.1 = r.1.max(x);
+}
+
+impl Recorder for MetricsRecorder {
+    fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError> {
+        let steps = (self.duration / info.sample_period).round() as usize;
+        self.latencies = Vec::with_capacity(steps + 1);
+        for s in &mut self.segs {
+            s.samples = Vec::with_capacity(((s.end - s.start) / info.sample_period).ceil() as usize + 2);
+        }
+        self.effort_peak = vec![0.0; info.actuators];
+        self.effort_sq = vec![0.0; info.actuators];
+        let np = info.patterns.len();
+        self.chi_range = vec![(f64::INFINITY, f64::NEG_INFINITY); np];
+        self.chi_final = vec![0.0; np];
+        self.theta_range = vec![vec![(f64::INFINITY, f64::NEG_INFINITY); info.params]; np];
+        self.rho_range = vec![(f64::INFINITY, f64::NEG_INFINITY); np];
+        self.inside = vec![true; np];
+        self.info = Some(info.clone());
+        Ok(())
+    }
+
+    fn step(&mut self, v: &StepView<'_>) -> Result<(), RecordError> {
+        while self.seg + 1 < self.segs.len() && v.t >= self.segs[self.seg].end - 1e-12 {
+            self.seg += 1;
+        }
+        let e = v.error_norm;
+        let s = &mut self.segs[self.seg];
+        s.sum_sq += e * e;
+        s.peak = s.peak.max(e);
+        s.last = e;
+        s.count += 1;
+        s.clipped += v.clipped as u64;
+        s.force_sq += v.force_error * v.force_error;
+        s.samples.push((v.t, e)); // capacity reserved in begin
+        self.sum_sq += e * e;
+        self.peak = self.peak.max(e);
+        self.last = e;
+        self.steps += 1;
+        self.clipped += v.clipped as u64;
+        self.force_sq += v.force_error * v.force_error;
+        self.latencies.push(v.allocation_ns);
+        self.clarabel += v.clarabel_solves as u64;
+        self.fallbacks += v.fallbacks as u64;
+        let mut at_limit = false;
+        for j in 0..v.applied.len() {
+            let a = v.applied[j];
+            self.effort_peak[j] = self.effort_peak[j].max(a.abs());
+            self.effort_sq[j] += a * a;
+            if !v.failed[j] {
+                let tol = |b: f64| crate::sim::CLIP_TOLERANCE * (1.0 + b.abs());
+                if (self.upper[j].is_finite() && a >= self.upper[j] - tol(self.upper[j])) || (self.lower[j].is_finite() && a <= self.lower[j] + tol(self.lower[j])) {
+                    at_limit = true;
+                }
+            }
+        }
+        self.at_limit += at_limit as u64;
+        let info = self.info.as_ref().expect("begin was called");
+        let p = info.params;
+        for (i, pv) in v.patterns.iter().enumerate() {
+            let mut mean = 0.0;
+            for &c in pv.chi {
+                widen(&mut self.chi_range[i], c);
+                mean += c;
+                if !(0.0..=1.0).contains(&c) {
+                    self.inside[i] = false;
+                }
+            }
+            self.chi_final[i] = mean / pv.chi.len().max(1) as f64;
+            for (idx, &th) in pv.theta.iter().enumerate() {
+                let l = idx % p.max(1);
+                widen(&mut self.theta_range[i][l], th);
+                let (lo, hi) = self.theta_box[l];
+                if th < lo.min(0.0) || th > hi.max(0.0) {
+                    self.inside[i] = false;
+                }
+            }
+            let failed = &info.patterns[i].failed;
+            let nb = info.basis_len;
+            let per_row = failed.len() * nb;
+            for (idx, &r) in pv.rho.iter().enumerate() {
+                widen(&mut self.rho_range[i], r);
+                if per_row > 0 {
+                    let k = (idx % per_row) / nb;
+                    let b = idx % nb;
+                    let (lo, hi) = self.rho_boxes[failed[k]][b];
+                    if r < lo.min(0.0) || r > hi.max(0.0) {
+                        self.inside[i] = false;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), RecordError> {
+        Ok(())
+    }
+}

@@ -1,0 +1,269 @@
+//! The digital control loop (DESIGN §2.6).
+//!
+//! At every sample `t_k = k T_s` the controller measures the state, computes the family's
+//! signals and the bank's command `τ_c(t_k)`, and updates its estimates (Euler step of the
+//! adaptive laws, projected). The command is held (zero-order hold) over `[t_k, t_{k+1})`.
+//! The plant integrates with RK4 in `substeps` equal substeps per sample. What reaches the
+//! plant is `τ_j = sat_j(τ_c,j)` on healthy actuators — clamped to the actuator limits and to
+//! the rate box `[τ_j,prev − r_j T_s, τ_j,prev + r_j T_s]` around the actuator's previous output
+//! — and the failure signal `τ̄_j(t)` (evaluated at every RK4 stage) on failed ones.
+//!
+//! A run is a value: [`Simulation`] owns its plant, controller and workspaces, shares nothing,
+//! and gives the same result bit for bit every time (wall-clock timings aside).
+
+use crate::control::{Bank, Family, FamilySignals, Reference};
+use crate::failures::FailureSchedule;
+use crate::plants::Plant;
+use crate::record::{PatternView, Recorder, RunInfo, StepView};
+use nalgebra::{DMatrix, DVector};
+
+/// Actuator limits applied by the plant (±∞ and ∞ for none).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActuatorLimits {
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    pub rate: Vec<f64>,
+}
+
+impl ActuatorLimits {
+    pub fn none(m: usize) -> Self {
+        Self { lower: vec![f64::NEG_INFINITY; m], upper: vec![f64::INFINITY; m], rate: vec![f64::INFINITY; m] }
+    }
+    pub fn any(&self) -> bool {
+        self.lower.iter().chain(self.upper.iter()).chain(self.rate.iter()).any(|x| x.is_finite())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    pub sample_period: f64,
+    pub duration: f64,
+    pub substeps: usize,
+}
+
+impl Timing {
+    /// Number of control steps, `round(duration / T_s)`.
+    pub fn steps(&self) -> u64 {
+        (self.duration / self.sample_period).round() as u64
+    }
+}
+
+/// A clip counts when the plant moved a command by more than this (relative to 1 + |limit|),
+/// so rounding at a bound the QP put the command on is not a clip.
+pub const CLIP_TOLERANCE: f64 = 1e-9;
+
+/// One run, ready to start.
+pub struct Simulation {
+    pub plant: Box<dyn Plant>,
+    pub family: Family,
+    pub bank: Bank,
+    pub reference: Reference,
+    pub schedule: FailureSchedule,
+    pub limits: ActuatorLimits,
+    pub timing: Timing,
+    pub x0: DVector<f64>,
+}
+
+/// What the loop itself reports; recorders compute the rest.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub steps: u64,
+    pub final_state: DVector<f64>,
+    pub wall_time_s: f64,
+}
+
+struct Workspace {
+    x: DVector<f64>,
+    k1: DVector<f64>,
+    k2: DVector<f64>,
+    k3: DVector<f64>,
+    k4: DVector<f64>,
+    xs: DVector<f64>,
+    tau_stage: DVector<f64>,
+    y: DVector<f64>,
+    tau_c: DVector<f64>,
+    held: DVector<f64>,
+    applied: DVector<f64>,
+    prev_applied: DVector<f64>,
+    failed: Vec<bool>,
+    fvalue: Vec<f64>,
+    stage_failed: Vec<bool>,
+    stage_fvalue: Vec<f64>,
+    delta: DVector<f64>,
+    force: DVector<f64>,
+}
+
+impl Simulation {
+    /// Runs to the end, feeding every recorder. Errors carry the time and the cause.
+    pub fn run(&mut self, info: &RunInfo, recorders: &mut [&mut dyn Recorder]) -> Result<RunOutcome, String> {
+        let started = std::time::Instant::now();
+        let n = self.plant.n_outputs();
+        let m = self.plant.n_actuators();
+        let (_, _, p, _) = self.bank.dims();
+        let sd = self.plant.state_dim();
+        let z = |k| DVector::zeros(k);
+        let mut w = Workspace {
+            x: self.x0.clone(),
+            k1: z(sd),
+            k2: z(sd),
+            k3: z(sd),
+            k4: z(sd),
+            xs: z(sd),
+            tau_stage: z(m),
+            y: z(n),
+            tau_c: z(m),
+            held: z(m),
+            applied: z(m),
+            prev_applied: z(m),
+            failed: vec![false; m],
+            fvalue: vec![0.0; m],
+            stage_failed: vec![false; m],
+            stage_fvalue: vec![0.0; m],
+            delta: z(m),
+            force: z(n),
+        };
+        let mut sig = FamilySignals::zeros(n, m, p);
+        let mut views_store: Vec<PatternView<'static>> = Vec::with_capacity(self.bank.len());
+        for r in recorders.iter_mut() {
+            r.begin(info).map_err(|e| e.to_string())?;
+        }
+        let ts = self.timing.sample_period;
+        let steps = self.timing.steps();
+        let sub = self.timing.substeps.max(1);
+        let h = ts / sub as f64;
+        for k in 0..steps {
+            let t = k as f64 * ts;
+            self.schedule.state_at(t, &mut w.failed, &mut w.fvalue);
+            self.plant.output(&w.x, &mut w.y);
+            match &mut self.family {
+                Family::Backstepping(bs) => bs.signals(self.plant.as_backstepping().expect("checked at load"), &w.x, &self.reference, t, &mut sig),
+                Family::SlotineLi(sl) => sl.signals(self.plant.as_lagrangian().expect("checked at load"), &w.x, &self.reference, t, &mut sig),
+            }
+            let stats = self.bank.command(t, &sig, &mut w.tau_c).map_err(|e| format!("t = {t:.3} s: {e}"))?;
+            if w.tau_c.iter().any(|v| !v.is_finite()) {
+                return Err(format!("t = {t:.3} s: the controller's command is not finite (the run diverged)"));
+            }
+            // Saturation of healthy actuators (held over the sample).
+            let mut clipped = false;
+            for j in 0..m {
+                let mut lo = self.limits.lower[j];
+                let mut hi = self.limits.upper[j];
+                if k > 0 && self.limits.rate[j].is_finite() {
+                    let r = self.limits.rate[j] * ts;
+                    lo = lo.max(w.prev_applied[j] - r);
+                    hi = hi.min(w.prev_applied[j] + r).max(lo);
+                }
+                let c = w.tau_c[j];
+                let s = c.clamp(lo, hi);
+                w.held[j] = s;
+                if !w.failed[j] {
+                    let bound = if s > c { lo } else { hi };
+                    if (s - c).abs() > CLIP_TOLERANCE * (1.0 + bound.abs()) {
+                        clipped = true;
+                    }
+                }
+                w.applied[j] = if w.failed[j] { w.fvalue[j] } else { s };
+                w.delta[j] = if w.failed[j] { 0.0 } else { s - c };
+            }
+            sig.b.mul_to(&w.delta, &mut w.force);
+            let force_error = w.force.norm();
+            {
+                // Reuse one buffer for the per-step views without allocating: an empty
+                // Vec<PatternView<'static>> coerces to any shorter lifetime, and the in-place
+                // `into_iter().map().collect()` hands the allocation back afterwards.
+                let mut views: Vec<PatternView<'_>> = std::mem::take(&mut views_store);
+                for i in 0..self.bank.len() {
+                    let (chi, theta, rho, rows, command) = self.bank.estimates(i);
+                    views.push(PatternView { chi, theta, rho, rows, command });
+                }
+                let view = StepView {
+                    step: k,
+                    t,
+                    output: w.y.as_slice(),
+                    reference: sig.reference.as_slice(),
+                    error: sig.tracking_error.as_slice(),
+                    error_norm: sig.tracking_error.norm(),
+                    command: w.tau_c.as_slice(),
+                    applied: w.applied.as_slice(),
+                    failed: &w.failed,
+                    clipped,
+                    force_error,
+                    allocation_ns: stats.allocation_ns,
+                    clarabel_solves: stats.clarabel_solves,
+                    fallbacks: stats.fallbacks,
+                    patterns: &views,
+                };
+                for r in recorders.iter_mut() {
+                    r.step(&view).map_err(|e| e.to_string())?;
+                }
+                views.clear();
+                views_store = views.into_iter().map(|_| unreachable!()).collect();
+            }
+            self.bank.adapt(&sig);
+            // RK4 over the sample with the held command; failure signals evaluated per stage.
+            for s in 0..sub {
+                let t0 = t + s as f64 * h;
+                self.stage(&mut w, t0, 1);
+                self.stage(&mut w, t0 + 0.5 * h, 2);
+                self.stage(&mut w, t0 + 0.5 * h, 3);
+                self.stage(&mut w, t0 + h, 4);
+                for i in 0..sd {
+                    w.x[i] += h / 6.0 * (w.k1[i] + 2.0 * w.k2[i] + 2.0 * w.k3[i] + w.k4[i]);
+                }
+            }
+            for j in 0..m {
+                w.prev_applied[j] = if w.failed[j] { w.fvalue[j] } else { w.held[j] };
+            }
+            if w.x.iter().any(|v| !v.is_finite()) {
+                return Err(format!("t = {:.3} s: the plant state is not finite (the run diverged)", t + ts));
+            }
+        }
+        for r in recorders.iter_mut() {
+            r.finish().map_err(|e| e.to_string())?;
+        }
+        Ok(RunOutcome { steps, final_state: w.x, wall_time_s: started.elapsed().as_secs_f64() })
+    }
+
+    /// RK4 stage `which` (1–4) at time `ts`: forms the stage state from the previous stage's
+    /// slope and evaluates the plant with the effort that reaches it at that instant.
+    fn stage(&self, w: &mut Workspace, ts: f64, which: u8) {
+        let sd = w.x.len();
+        let hstep = self.timing.sample_period / self.timing.substeps.max(1) as f64;
+        match which {
+            1 => w.xs.copy_from(&w.x),
+            2 => {
+                for i in 0..sd {
+                    w.xs[i] = w.x[i] + 0.5 * hstep * w.k1[i];
+                }
+            }
+            3 => {
+                for i in 0..sd {
+                    w.xs[i] = w.x[i] + 0.5 * hstep * w.k2[i];
+                }
+            }
+            _ => {
+                for i in 0..sd {
+                    w.xs[i] = w.x[i] + hstep * w.k3[i];
+                }
+            }
+        }
+        self.schedule.state_at(ts, &mut w.stage_failed, &mut w.stage_fvalue);
+        for j in 0..w.tau_stage.len() {
+            w.tau_stage[j] = if w.stage_failed[j] { w.stage_fvalue[j] } else { w.held[j] };
+        }
+        let out = match which {
+            1 => &mut w.k1,
+            2 => &mut w.k2,
+            3 => &mut w.k3,
+            _ => &mut w.k4,
+        };
+        self.plant.derivative(&w.xs, &w.tau_stage, out);
+    }
+}
+
+/// Input matrix at a state, for callers that need B outside the loop (rank checks).
+pub fn input_matrix_at(plant: &dyn Plant, x: &DVector<f64>) -> DMatrix<f64> {
+    let mut b = DMatrix::zeros(plant.n_outputs(), plant.n_actuators());
+    plant.input_matrix(x, &mut b);
+    b
+}
