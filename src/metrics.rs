@@ -6,6 +6,7 @@
 //! * settling time of a segment: the time from the segment's start after which the error
 //!   stays within `max(SETTLE_FRACTION · segment peak, SETTLE_ABS)` to the segment's end,
 //!   `None` when the last sample is outside;
+//! * `tail_peak` of a segment: the peak error over its last 10 %;
 //! * `saturation_fraction`: share of steps at which the plant clipped a healthy command;
 //!   `limit_fraction`: share of steps with a healthy actuator at one of its limits;
 //! * `force_error_rms`: RMS over steps of `‖B (τ_applied − τ_commanded)‖` on healthy actuators;
@@ -18,6 +19,7 @@ use serde::Serialize;
 
 pub const SETTLE_FRACTION: f64 = 0.05;
 pub const SETTLE_ABS: f64 = 1e-3;
+pub const TAIL_FRACTION: f64 = 0.1;
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct ErrorStats {
@@ -37,6 +39,9 @@ pub struct Segment {
     pub last: f64,
     pub settling_time_s: Option<f64>,
     pub settle_tolerance: f64,
+    /// peak error over the last `TAIL_FRACTION` of the segment: "has it come back toward zero",
+    /// robust to where an oscillating error happens to be at the last sample
+    pub tail_peak: f64,
     pub saturation_fraction: f64,
     pub force_error_rms: f64,
 }
@@ -221,7 +226,10 @@ impl MetricsRecorder {
                         Some(i) => s.samples.get(i + 1).map_or(s.end, |&(t, _)| t) - s.start,
                     })
                 };
+                let tail_from = s.end - TAIL_FRACTION * (s.end - s.start);
+                let tail_peak = s.samples.iter().filter(|&&(t, _)| t >= tail_from).map(|&(_, e)| e).fold(0.0, f64::max);
                 Segment {
+                    tail_peak,
                     start_s: s.start,
                     end_s: s.end,
                     rms: (s.sum_sq / s.count as f64).sqrt(),

@@ -55,6 +55,7 @@ pub fn table(description: &str, runs: &[&Summary], notes: &[String]) -> String {
         row("peak", &|g| format!("{:.4e}", g.peak));
         row("final", &|g| format!("{:.4e}", g.last));
         row("final / peak", &|g| format!("{:.2} %", 100.0 * g.last / g.peak.max(1e-300)));
+        row("peak over last 10 % / peak", &|g| format!("{:.2} %", 100.0 * g.tail_peak / g.peak.max(1e-300)));
         row("settling time [s]", &|g| opt(g.settling_time_s));
         row("saturated steps", &|g| format!("{:.2} %", 100.0 * g.saturation_fraction));
     }
