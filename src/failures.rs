@@ -7,7 +7,8 @@
 //! Square waves use `sgn(sin(2π(t − t₀)/T))` with the convention `sgn(0) = +1`, so a square
 //! wave is high on `[t₀ + kT, t₀ + (k+½)T)` and low on the other half period (thesis eq. 6.60).
 //! The one-sided bases of thesis eq. 6.61 are `(sgn(·) + 1)/2 ∈ {0, 1}` (high half) and
-//! `(sgn(·) − 1)/2 ∈ {−1, 0}` (low half).
+//! `(sgn(·) − 1)/2 ∈ {−1, 0}` (low half). All three are 0 before `t₀`: the failure model holds
+//! for `t ≥ t_f` only, and a basis that is zero before the failure cannot disturb the loop.
 
 /// A known basis function of time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,6 +39,7 @@ impl Basis {
         match *self {
             Basis::Constant => 1.0,
             Basis::Sinusoid { omega, phase } => (omega * t + phase).sin(),
+            Basis::Square { start, .. } | Basis::SquareHigh { start, .. } | Basis::SquareLow { start, .. } if t < start => 0.0,
             Basis::Square { period, start } => square_sign(t, period, start),
             Basis::SquareHigh { period, start } => (square_sign(t, period, start) + 1.0) / 2.0,
             Basis::SquareLow { period, start } => (square_sign(t, period, start) - 1.0) / 2.0,

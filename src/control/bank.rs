@@ -265,6 +265,9 @@ impl Bank {
     pub fn is_qp(&self) -> bool {
         self.is_qp
     }
+    pub fn config(&self) -> &BankConfig {
+        &self.config
+    }
     pub fn qp_weights(&self) -> &[f64] {
         &self.qp_weights
     }
@@ -278,6 +281,27 @@ impl Bank {
     /// The known boxes the estimates must stay in: (θ hull, ρ hull per actuator/component).
     pub fn estimate_boxes(&self) -> (Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>) {
         (self.config.theta_box.iter().map(|&b| hull0(b)).collect(), self.config.rho_box.iter().map(|v| v.iter().map(|&b| hull0(b)).collect()).collect())
+    }
+
+    /// Sets every estimate to its nominal value for the case that pattern `truth` is the true
+    /// one: `χ = 1` on its rows and 0 elsewhere, `θ = χ θ*`, `ρ_k = χ ρ_k*` (`rho_star[k]` per
+    /// actuator). For tests and what-if studies; a controller never knows these.
+    pub fn set_nominal_estimates(&mut self, truth: usize, theta_star: &[f64], rho_star: &[Vec<f64>]) {
+        let nb = self.nb;
+        for (i, c) in self.comps.iter_mut().enumerate() {
+            let chi = if i == truth { 1.0 } else { 0.0 };
+            c.chi.fill(chi);
+            for r in 0..c.pattern.healthy.len() {
+                for l in 0..self.p {
+                    c.theta[(l, r)] = chi * theta_star[l];
+                }
+                for (k, &j) in c.pattern.failed.iter().enumerate() {
+                    for b in 0..nb {
+                        c.rho[(k * nb + b, r)] = chi * rho_star[j][b];
+                    }
+                }
+            }
+        }
     }
 
     /// Computes the bank's total command `tau_c` (m) for the signals at time t.
@@ -384,9 +408,15 @@ impl Bank {
                 c.evaluate_rows(sig);
             }
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
-                tau_c[j] += c.command[r];
                 self.room.lower[j] -= c.command[r];
                 self.room.upper[j] -= c.command[r];
+            }
+        }
+        // Sum in bank order (not allocation order), so that with no bound active the total is
+        // the fixed bank's number for number.
+        for c in &self.comps {
+            for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                tau_c[j] += c.command[r];
             }
         }
         Ok(())

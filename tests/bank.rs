@@ -1,0 +1,217 @@
+//! The compensator bank: the nominal parameterization delivers the desired force, fixed `pinv`
+//! and QP allocation agree when no limit is active, and the Lyapunov function of DESIGN §2.3
+//! decreases along closed-loop runs.
+
+use crate::common::scenario;
+use afc::control::{Family, FamilySignals};
+use afc::record::{Recorder, RecordError, RunInfo, StepView};
+use afc::scenario::{AllocationMode, Overrides, Scenario};
+use afc::sim::Simulation;
+use nalgebra::{DMatrix, DVector};
+
+fn signals(sim: &mut Simulation, x: &DVector<f64>, t: f64) -> FamilySignals {
+    let n = sim.plant.n_outputs();
+    let m = sim.plant.n_actuators();
+    let p = sim.bank.dims().2;
+    let mut sig = FamilySignals::zeros(n, m, p);
+    match &mut sim.family {
+        Family::Backstepping(b) => b.signals(sim.plant.as_backstepping().unwrap(), x, &sim.reference, t, &mut sig),
+        Family::SlotineLi(s) => s.signals(sim.plant.as_lagrangian().unwrap(), x, &sim.reference, t, &mut sig),
+    }
+    sig
+}
+
+fn build(sc: &Scenario, mode: AllocationMode) -> afc::scenario::Built {
+    sc.build(Overrides { allocation: Some(mode), solver: None }).unwrap()
+}
+
+/// With every estimate at its nominal value for the true pattern, `B τ = w₀ + Yθ*` exactly,
+/// where τ is the command on healthy actuators and the failure value on failed ones.
+#[test]
+fn nominal_estimates_deliver_the_desired_force() {
+    for name in ["ch6_lock_in_place", "ch4_lock_in_place"] {
+        for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
+            let sc = scenario(name, &[]);
+            let mut built = build(&sc, mode);
+            let sim = &mut built.simulation;
+            let theta_star: Vec<f64> = sim.plant.as_lagrangian().map_or(Vec::new(), |l| l.true_params().iter().copied().collect());
+            let m = sim.plant.n_actuators();
+            let patterns: Vec<_> = sim.bank.patterns().cloned().collect();
+            let x = sim.x0.clone() + DVector::from_fn(sim.x0.len(), |i, _| 0.05 * (i as f64 + 1.0).sin());
+            for (i, pat) in patterns.iter().enumerate() {
+                // failure values of the basis (constant, and for ch4 a sine term)
+                let nb = sim.bank.dims().3;
+                let rho_star: Vec<Vec<f64>> = (0..m).map(|j| (0..nb).map(|b| 7.0 + 3.0 * j as f64 - 2.0 * b as f64).collect()).collect();
+                sim.bank.set_nominal_estimates(i, &theta_star, &rho_star);
+                let t = 3.7;
+                let sig = signals(sim, &x, t);
+                let mut tau = DVector::zeros(m);
+                sim.bank.command(t, &sig, &mut tau).unwrap();
+                let basis = sim.bank.config().basis.clone();
+                for &j in &pat.failed {
+                    tau[j] = basis[j].iter().zip(&rho_star[j]).map(|(b, r)| r * b.eval(t)).sum();
+                }
+                let force = &sig.b * &tau;
+                let wd = &sig.w0 + &sig.y * DVector::from_vec(theta_star.clone());
+                let err = (&force - &wd).amax() / (1.0 + wd.amax());
+                assert!(err < 1e-10, "{name} {mode:?} pattern {}: B τ − w_d = {err:e}", pat.name);
+            }
+        }
+    }
+}
+
+/// Captures the trajectory of a run.
+#[derive(Default)]
+struct Capture {
+    data: Vec<f64>,
+}
+impl Recorder for Capture {
+    fn begin(&mut self, _: &RunInfo) -> Result<(), RecordError> {
+        Ok(())
+    }
+    fn step(&mut self, v: &StepView<'_>) -> Result<(), RecordError> {
+        self.data.extend_from_slice(v.output);
+        self.data.extend_from_slice(v.command);
+        for p in v.patterns {
+            self.data.extend_from_slice(p.chi);
+            self.data.extend_from_slice(p.theta);
+            self.data.extend_from_slice(p.rho);
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), RecordError> {
+        Ok(())
+    }
+}
+
+fn trajectory(sc: &Scenario, ov: Overrides) -> Vec<f64> {
+    let mut built = sc.build(ov).unwrap();
+    let mut cap = Capture::default();
+    built.simulation.run(&built.info, &mut [&mut cap]).unwrap();
+    cap.data
+}
+
+/// DESIGN §2.5: with no bound active the QP's local map is the weighted pseudo-inverse, so the
+/// QP bank is the fixed `pinv` bank. Checked on the whole 200 s thesis runs (ch6: constant B,
+/// ch4: state-dependent B), every output, command and estimate at every step.
+#[test]
+fn without_limits_fixed_pinv_and_qp_give_the_same_trajectory() {
+    for name in ["ch6_lock_in_place", "ch4_lock_in_place"] {
+        let sc = scenario(
+            name,
+            &[
+                ("{ rule = \"select\", actuators = [2, 3] },\n  { rule = \"select\", actuators = [2, 3] },\n  { rule = \"select\", actuators = [1, 3] },", "{ rule = \"pinv\" }, { rule = \"pinv\" }, { rule = \"pinv\" },"),
+            ],
+        );
+        let fixed = trajectory(&sc, Overrides { allocation: Some(AllocationMode::Fixed), solver: None });
+        let qp = trajectory(&sc, Overrides { allocation: Some(AllocationMode::Qp), solver: None });
+        assert_eq!(fixed.len(), qp.len());
+        let worst = fixed.iter().zip(&qp).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(worst <= 1e-9, "{name}: fixed pinv and QP differ by {worst:e}");
+        // and the runs are not trivial: pinv is not the thesis's select, so they differ from it
+        let select = trajectory(&scenario(name, &[]), Overrides { allocation: Some(AllocationMode::Fixed), solver: None });
+        let diff = fixed.iter().zip(&select).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(diff > 1e-3, "{name}: pinv and select runs should differ");
+    }
+}
+
+/// V = ½ e_aᵀ M e_a + Σ_rows (χ̃²/2γ_χ + ‖θ̃‖²/2γ_θ + ‖ρ̃‖²/2γ_ρ) over the rows of healthy
+/// actuators (M = I for backstepping, e_a = z₂, plus ½‖z₁‖²). Along the digital closed loop,
+/// `V(T) − V(0) ≤ −∫ (dissipation) + O(T_s)`.
+fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_failed: f64) {
+    let sc = scenario(name, edits);
+    let mut built = build(&sc, AllocationMode::Fixed);
+    let sim = &mut built.simulation;
+    let n = sim.plant.n_outputs();
+    let m = sim.plant.n_actuators();
+    let sd = sim.plant.state_dim();
+    let theta_star: Vec<f64> = sim.plant.as_lagrangian().map_or(Vec::new(), |l| l.true_params().iter().copied().collect());
+    let patterns: Vec<_> = sim.bank.patterns().cloned().collect();
+    let truth_idx = patterns.iter().position(|p| p.name == truth).unwrap();
+    let failed_true = patterns[truth_idx].failed.clone();
+    let cfg = sim.bank.config().clone();
+    let ts = cfg.sample_period;
+    let is_sl = matches!(sim.family, Family::SlotineLi(_));
+    let (kd, c1, c2) = match &sim.family {
+        Family::SlotineLi(s) => (s.kd.clone(), 0.0, 0.0),
+        Family::Backstepping(b) => (DVector::zeros(n), b.c1, b.c2),
+    };
+    let nb = sim.bank.dims().3;
+    let lyap = |sim: &Simulation, x: &DVector<f64>, sig: &FamilySignals| -> f64 {
+        let mut v = if is_sl {
+            let l = sim.plant.as_lagrangian().unwrap();
+            let (mut q, mut qd) = (DVector::zeros(n), DVector::zeros(n));
+            l.split(x, &mut q, &mut qd);
+            let mut mm = DMatrix::zeros(n, n);
+            l.mass(&q, &mut mm);
+            0.5 * sig.e_a.dot(&(&mm * &sig.e_a))
+        } else {
+            0.5 * (sig.e_a.norm_squared() + sig.tracking_error.norm_squared())
+        };
+        for (i, pat) in patterns.iter().enumerate() {
+            let chi_star = if i == truth_idx { 1.0 } else { 0.0 };
+            let (chi, theta, rho, _, _) = sim.bank.estimates(i);
+            let p = theta_star.len();
+            for (r, &j) in pat.healthy.iter().enumerate() {
+                if failed_true.contains(&j) {
+                    continue;
+                }
+                v += (chi[r] - chi_star).powi(2) / (2.0 * cfg.gamma_chi);
+                for l in 0..p {
+                    v += (theta[r * p + l] - chi_star * theta_star[l]).powi(2) / (2.0 * cfg.gamma_theta);
+                }
+                let per_row = pat.failed.len() * nb;
+                for idx in 0..per_row {
+                    v += (rho[r * per_row + idx] - chi_star * if idx % nb == 0 { rho_star_failed } else { 0.0 }).powi(2) / (2.0 * cfg.gamma_rho);
+                }
+            }
+        }
+        v
+    };
+    let mut x = sim.x0.clone();
+    let mut tau = DVector::zeros(m);
+    let (mut k1, mut k2, mut k3, mut k4) = (DVector::zeros(sd), DVector::zeros(sd), DVector::zeros(sd), DVector::zeros(sd));
+    let steps = 20_000;
+    let mut v0 = 0.0;
+    let mut dissipated = 0.0;
+    let mut v_last = 0.0;
+    for k in 0..steps {
+        let t = k as f64 * ts;
+        let sig = signals(sim, &x, t);
+        let v = lyap(sim, &x, &sig);
+        if k == 0 {
+            v0 = v;
+        }
+        v_last = v;
+        dissipated += ts * if is_sl { (0..n).map(|i| kd[i] * sig.e_a[i] * sig.e_a[i]).sum::<f64>() } else { c1 * sig.tracking_error.norm_squared() + c2 * sig.e_a.norm_squared() };
+        sim.bank.command(t, &sig, &mut tau).unwrap();
+        for &j in &failed_true {
+            tau[j] = rho_star_failed;
+        }
+        sim.bank.adapt(&sig);
+        let plant = &sim.plant;
+        plant.derivative(&x, &tau, &mut k1);
+        plant.derivative(&(&x + &k1 * (ts / 2.0)), &tau, &mut k2);
+        plant.derivative(&(&x + &k2 * (ts / 2.0)), &tau, &mut k3);
+        plant.derivative(&(&x + &k3 * ts), &tau, &mut k4);
+        x += (&k1 + &k2 * 2.0 + &k3 * 2.0 + &k4) * (ts / 6.0);
+    }
+    let budget = v0 - v_last - dissipated;
+    assert!(v0 > 1.0 && dissipated > 1.0, "{name}: the run must start away from the equilibrium (V0 = {v0}, dissipated {dissipated})");
+    assert!(budget > -1e-2 * v0, "{name} ({truth}): V(T) − V(0) + ∫dissipation = {:e} > 0 (V0 = {v0:e})", -budget);
+}
+
+#[test]
+fn lyapunov_function_decreases_slotine_li_no_failure() {
+    lyapunov_check("ch6_lock_in_place", &[("start = 50.0\nend = 100.0", "start = 190.0\nend = 195.0"), ("start = 150.0", "start = 196.0")], "none", 0.0);
+}
+
+#[test]
+fn lyapunov_function_decreases_slotine_li_tau1_locked() {
+    lyapunov_check("ch6_lock_in_place", &[("start = 50.0\nend = 100.0", "start = 0.0\nend = 195.0"), ("start = 150.0", "start = 196.0")], "u1", 20.0);
+}
+
+#[test]
+fn lyapunov_function_decreases_backstepping_u2_locked() {
+    lyapunov_check("ch4_lock_in_place", &[("start = 50.0\nend = 100.0", "start = 0.0\nend = 195.0"), ("start = 150.0", "start = 196.0")], "u2", 20.0);
+}

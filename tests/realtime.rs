@@ -1,0 +1,110 @@
+//! The inner loop is real-time code: once a run has started, a control step allocates nothing.
+//! Checked by counting this thread's heap allocations: a run of 2N steps must allocate exactly
+//! as much as a run of N steps (setup and teardown are the same, so any per-step allocation
+//! shows up as a difference).
+
+use crate::common::scenario;
+use afc::scenario::{AllocationMode, Overrides, SolverChoice};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(|c| c.get())
+}
+
+/// Allocations made inside `Simulation::run` (metrics recorder attached) for a run of
+/// `duration` seconds, and the number of Clarabel solves in it.
+fn run_allocations(name: &str, duration: &str, ov: Overrides) -> (i64, i64) {
+    // both failure events inside the window, so failure and recovery steps are counted too
+    let sc = scenario(name, &[("duration = 200.0", duration), ("end = 100.0", "end = 51.0"), ("start = 150.0", "start = 51.5")]);
+    let mut built = sc.build(ov).unwrap();
+    let before = allocations();
+    built.simulation.run(&built.info, &mut [&mut built.metrics]).unwrap();
+    let made = allocations() - before;
+    (made as i64, built.metrics.summary(Vec::new()).clarabel_solves as i64)
+}
+
+/// (extra allocations, extra Clarabel solves) of 2000 more steps.
+fn per_step_allocations(name: &str, ov: Overrides) -> (i64, i64) {
+    let short = run_allocations(name, "duration = 52.0", ov);
+    let long = run_allocations(name, "duration = 54.0", ov);
+    (long.0 - short.0, long.1 - short.1)
+}
+
+#[test]
+fn fixed_allocation_steps_do_not_allocate() {
+    for name in ["ch6_lock_in_place_limited", "ch4_lock_in_place"] {
+        let (d, _) = per_step_allocations(name, Overrides { allocation: Some(AllocationMode::Fixed), solver: None });
+        assert_eq!(d, 0, "{name}: 2000 extra fixed-allocation steps made {d} allocations");
+    }
+}
+
+#[test]
+fn qp_closed_form_steps_do_not_allocate() {
+    // no limits: every solve takes the closed-form path
+    for name in ["ch6_lock_in_place", "ch4_lock_in_place"] {
+        let (d, solves) = per_step_allocations(name, Overrides { allocation: Some(AllocationMode::Qp), solver: None });
+        assert_eq!(solves, 0);
+        assert_eq!(d, 0, "{name}: 2000 extra QP steps made {d} allocations");
+    }
+}
+
+/// Clarabel 0.11 itself makes a small, fixed number of heap allocations inside every
+/// `solve()` (its timers); measured here on a standalone allocator, both stages.
+fn clarabel_allocations_per_solve() -> i64 {
+    use afc_allocation::{Bounds, QpAllocator, QpSettings};
+    use nalgebra::{DMatrix, DVector};
+    let bounds = Bounds { lower: DVector::from_element(3, -1.0), upper: DVector::from_element(3, 1.0) };
+    let mut qp = QpAllocator::new(2, DVector::from_element(3, 1.0), &bounds, QpSettings { force_solver: true, ..QpSettings::default() }).unwrap();
+    qp.b.copy_from(&DMatrix::from_row_slice(2, 3, &[2.0, 1.0, 0.0, 0.0, 0.0, 1.0]));
+    qp.bounds = bounds;
+    let mut worst = 0;
+    for demand in [[2.5, 0.5], [40.0, 3.0]] {
+        // attainable with a bound active (stage 1), and unattainable (stages 1 and 2)
+        qp.demand.copy_from_slice(&demand);
+        qp.solve().unwrap();
+        let before = allocations();
+        for _ in 0..10 {
+            qp.solve().unwrap();
+        }
+        worst = worst.max((allocations() - before) as i64 / 10);
+    }
+    worst
+}
+
+#[test]
+fn qp_steps_with_active_limits_allocate_only_inside_clarabel() {
+    let per_solve = clarabel_allocations_per_solve();
+    assert!(per_solve <= 4, "Clarabel now allocates {per_solve} times per solve");
+    // ch6 limited: around the τ1 failure at 50 s the compensators press τ2 against its limit,
+    // so Clarabel runs (two persistent solvers per pattern, data updated in place)
+    for solver in [SolverChoice::Auto, SolverChoice::Clarabel] {
+        let (d, solves) = per_step_allocations("ch6_lock_in_place_limited", Overrides { allocation: Some(AllocationMode::Qp), solver: Some(solver) });
+        assert!(solves > 100, "{solver:?}: the window must exercise Clarabel ({solves} solves)");
+        assert!(d <= per_solve * solves, "{solver:?}: {d} allocations in 2000 steps with {solves} Clarabel solves ({per_solve} each)");
+        eprintln!("{solver:?}: {d} allocations in 2000 steps, {solves} Clarabel solves, {per_solve} per Clarabel solve");
+    }
+}

@@ -1,0 +1,85 @@
+//! The thesis scenarios and the limit-aware ones, run end to end (issue #2, "How it will be
+//! checked"): after every failure event the tracking error comes back toward zero, every
+//! estimate stays in its box, the square-wave bases beat the constant basis, and under limits
+//! the QP keeps the command inside them and tracks at least as well as the fixed bank.
+
+use crate::common::scenario;
+use afc::metrics::Summary;
+use afc::scenario::{AllocationMode, Overrides};
+
+fn run(name: &str, mode: AllocationMode) -> Summary {
+    let sc = scenario(name, &[]);
+    let mut built = sc.build(Overrides { allocation: Some(mode), solver: None }).unwrap();
+    built.simulation.run(&built.info, &mut [&mut built.metrics]).unwrap();
+    built.metrics.summary(built.patterns_left_out.clone())
+}
+
+/// Every segment ends near zero: the peak over its last 10 % is at most 5 % of the segment's
+/// peak, or below 1e-3 (stricter than the last sample alone, which an oscillating error can
+/// pass by luck of phase). Estimates stay inside their boxes.
+fn assert_converges(s: &Summary) {
+    assert!(s.estimates_inside_boxes, "{} {}: an estimate left its box", s.scenario, s.allocation);
+    assert_eq!(s.solver_fallbacks, 0, "{} {}: solver fallbacks", s.scenario, s.allocation);
+    for g in &s.segments {
+        let ok = g.tail_peak <= 0.05 * g.peak || g.tail_peak < 1e-3;
+        assert!(ok && g.last <= 0.05 * g.peak.max(0.02), "{} {} segment {}–{} s: peak {:e}, tail peak {:e}, final {:e}", s.scenario, s.allocation, g.start_s, g.end_s, g.peak, g.tail_peak, g.last);
+    }
+}
+
+#[test]
+fn ch4_lock_in_place_converges_after_every_event() {
+    for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
+        let s = run("ch4_lock_in_place", mode);
+        assert_eq!(s.segments.len(), 4);
+        assert_converges(&s);
+    }
+}
+
+#[test]
+fn ch4_sinusoidal_thesis_gains_fall_short_and_tuned_converges() {
+    // The thesis's γ = 0.01 leaves a large error at the end of the u2 failure: recorded, not hidden.
+    let thesis = run("ch4_sinusoidal", AllocationMode::Fixed);
+    assert!(thesis.segments[1].tail_peak > 0.1 * thesis.segments[1].peak, "the thesis gains now converge: update the README and drop the tuned scenario");
+    for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
+        assert_converges(&run("ch4_sinusoidal_tuned", mode));
+    }
+}
+
+#[test]
+fn ch6_lock_in_place_converges_after_every_event() {
+    for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
+        let s = run("ch6_lock_in_place", mode);
+        assert_eq!(s.segments.len(), 4);
+        assert_converges(&s);
+    }
+}
+
+#[test]
+fn ch6_square_wave_bases_beat_the_constant_basis() {
+    for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
+        let constant = run("ch6_square_constant_basis_tuned", mode);
+        let square = run("ch6_square_wave_basis_tuned", mode);
+        let (c, q) = (&constant.segments[1], &square.segments[1]);
+        // the constant basis stays bounded but does not converge (thesis Remark 6.4) …
+        assert!(c.peak < 1.0 && c.tail_peak > 0.05 * c.peak, "constant basis: peak {}, tail {}", c.peak, c.tail_peak);
+        // … the square-wave bases do, with a clearly smaller error after the failure
+        assert_converges(&square);
+        assert!(q.rms < 0.8 * c.rms, "square {} vs constant {}", q.rms, c.rms);
+        assert!(q.tail_peak < 0.01 * c.tail_peak, "square tail {} vs constant tail {}", q.tail_peak, c.tail_peak);
+        assert!(constant.estimates_inside_boxes && square.estimates_inside_boxes);
+    }
+}
+
+#[test]
+fn limited_scenarios_qp_stays_inside_the_limits_and_tracks_no_worse() {
+    for name in ["ch6_lock_in_place_limited", "ch4_lock_in_place_limited"] {
+        let fixed = run(name, AllocationMode::Fixed);
+        let qp = run(name, AllocationMode::Qp);
+        assert!(fixed.saturation_fraction > 0.0 && fixed.force_error_rms > 1e-3, "{name}: the limits must make the fixed bank saturate");
+        assert!(qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6, "{name}: QP lost {} vs fixed {}", qp.force_error_rms, fixed.force_error_rms);
+        assert!(qp.tracking.rms <= fixed.tracking.rms, "{name}: QP rms {} > fixed {}", qp.tracking.rms, fixed.tracking.rms);
+        assert!(qp.limit_fraction > 0.0, "{name}: the QP should use the limits, not avoid them");
+        assert_converges(&qp);
+        assert!(fixed.estimates_inside_boxes);
+    }
+}
