@@ -1,19 +1,44 @@
 #!/usr/bin/env python3
-"""Runs every built-in scenario with `afc compare --json` and prints the README's results tables
-(markdown). Usage: python3 tools/results.py [path/to/afc]  (default target/release/afc)."""
+"""Runs the built-in scenarios with `afc compare --json` and prints the README's results
+tables (markdown). Usage: python3 tools/results.py [path/to/afc]  (default target/release/afc)."""
 import json, subprocess, sys
 
 afc = sys.argv[1] if len(sys.argv) > 1 else "target/release/afc"
-names = [l.split()[0] for l in subprocess.run([afc, "list"], check=True, capture_output=True, text=True).stdout.splitlines() if l.strip()]
 
-def seg_line(s):
-    return " · ".join(f"{g['start_s']:.0f}–{g['end_s']:.0f}: {g['peak']:.2g}/{g['tail_peak']:.1g}" for g in s["segments"])
+def compare(name):
+    out = subprocess.run([afc, "compare", name, "--json", "--out", f"runs/{name}"], check=True, capture_output=True, text=True).stdout
+    return json.loads(out)
 
-print("| scenario | allocation | RMS | peak | per segment: peak / peak over last 10 % | clipped steps | force lost (RMS) | in boxes | fallbacks |")
-print("|---|---|---|---|---|---|---|---|---|")
-for n in names:
-    out = subprocess.run([afc, "compare", n, "--json", "--out", f"runs/{n}"], check=True, capture_output=True, text=True).stdout
-    d = json.loads(out)
+def g(x):
+    return f"{x:.3g}"
+
+thesis = ["ch4_lock_in_place", "ch4_sinusoidal", "ch4_sinusoidal_tuned", "ch6_lock_in_place",
+          "ch6_square_constant_basis", "ch6_square_wave_basis", "ch6_square_constant_basis_tuned", "ch6_square_wave_basis_tuned"]
+limited = [("ch6_lock_in_place_limited", "ch6_lock_in_place_limited_uniform"), ("ch4_lock_in_place_limited", "ch4_lock_in_place_limited_uniform")]
+runs = {n: compare(n) for n in thesis + [x for pair in limited for x in pair]}
+
+print("### Thesis scenarios: per segment, peak error → peak over the segment's last 10 % (final sample)\n")
+print("| scenario | allocation | segments | RMS | estimates in boxes |")
+print("|---|---|---|---|---|")
+for n in thesis:
     for k in ("fixed", "qp"):
-        s = d[k]
-        print(f"| {n} | {k} | {s['tracking']['rms']:.3g} | {s['tracking']['peak']:.3g} | {seg_line(s)} | {100*s['saturation_fraction']:.2f} % | {s['force_error_rms']:.3g} | {'yes' if s['estimates_inside_boxes'] else 'NO'} | {s['solver_fallbacks']} |")
+        s = runs[n][k]
+        segs = " · ".join(f"{x['start_s']:.0f}–{x['end_s']:.0f} s: {g(x['peak'])} → {g(x['tail_peak'])} ({g(x['final'])})" for x in s["segments"])
+        print(f"| {n} | {k} | {segs} | {g(s['tracking']['rms'])} | {'yes' if s['estimates_inside_boxes'] else 'NO'} |")
+
+print("\n### Square-wave failure (τ1 from 50 s): constant basis against the square bases of eq. 6.61\n")
+print("| gains | allocation | basis | RMS 50–200 s | peak 50–200 s | peak over 185–200 s |")
+print("|---|---|---|---|---|---|")
+for label, c, q in (("thesis (γ_ρ = 0.1)", "ch6_square_constant_basis", "ch6_square_wave_basis"), ("tuned (γ_ρ = 50)", "ch6_square_constant_basis_tuned", "ch6_square_wave_basis_tuned")):
+    for k in ("fixed", "qp"):
+        for basis, n in (("constant", c), ("square", q)):
+            x = runs[n][k]["segments"][1]
+            print(f"| {label} | {k} | {basis} | {g(x['rms'])} | {g(x['peak'])} | {g(x['tail_peak'])} |")
+
+print("\n### Limited scenarios (±150 N): fixed `select` against the QP (W = diag(100, 1, 1), the thesis's spare) and the QP with uniform W\n")
+print("| scenario | allocation | RMS | per segment RMS / peak | clipped steps | steps at a limit | force lost to clipping (RMS) | QP solves / Clarabel | fallbacks |")
+print("|---|---|---|---|---|---|---|---|---|")
+for n, u in limited:
+    for label, s in (("fixed select", runs[n]["fixed"]), ("QP W = diag(100,1,1)", runs[n]["qp"]), ("QP uniform W", runs[u]["qp"])):
+        segs = " · ".join(f"{x['start_s']:.0f}–{x['end_s']:.0f}: {g(x['rms'])} / {g(x['peak'])}" for x in s["segments"])
+        print(f"| {n} | {label} | {g(s['tracking']['rms'])} | {segs} | {100*s['saturation_fraction']:.2f} % | {100*s['limit_fraction']:.2f} % | {g(s['force_error_rms'])} | {s['qp_solves']} / {s['clarabel_solves']} | {s['solver_fallbacks']} |")
