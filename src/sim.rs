@@ -173,8 +173,7 @@ impl Simulation {
                 // `into_iter().map().collect()` hands the allocation back afterwards.
                 let mut views: Vec<PatternView<'_>> = std::mem::take(&mut views_store);
                 for i in 0..self.bank.len() {
-                    let (chi, theta, rho, rows, command) = self.bank.estimates(i);
-                    views.push(PatternView { chi, theta, rho, rows, command });
+                    views.push(self.bank.view(i));
                 }
                 let view = StepView {
                     step: k,

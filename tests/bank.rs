@@ -150,7 +150,8 @@ fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_fail
         };
         for (i, pat) in patterns.iter().enumerate() {
             let chi_star = if i == truth_idx { 1.0 } else { 0.0 };
-            let (chi, theta, rho, _, _) = sim.bank.estimates(i);
+            let view = sim.bank.view(i);
+            let (chi, theta, rho) = (view.chi, view.theta, view.rho);
             let p = theta_star.len();
             for (r, &j) in pat.healthy.iter().enumerate() {
                 if failed_true.contains(&j) {

@@ -62,6 +62,10 @@
 //! The affine map `u = A_loc d + o` at the current active set: rows `Fr` hold `A_Fr`/`o_Fr`,
 //! rows `S` hold zero / `u_S`. A controller evaluates its own row-wise parameterization with it.
 
+// Numeric kernels index several arrays with one loop variable; `!(a < b)` is used on purpose
+// so that NaN fails every check.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
 mod fixed;
 mod kkt;
 mod linalg;

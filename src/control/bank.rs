@@ -42,9 +42,17 @@
 
 use super::{FamilySignals, Pattern};
 use crate::failures::Basis;
+use crate::record::PatternView;
 use afc_allocation::{Bounds, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, RowState, SolvePath};
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
+
+/// The projection boxes: θ (p intervals) and ρ (per actuator, per basis function).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateBoxes {
+    pub theta: Vec<(f64, f64)>,
+    pub rho: Vec<Vec<(f64, f64)>>,
+}
 
 /// Gains, boxes, bases and initial estimates of the bank.
 #[derive(Debug, Clone)]
@@ -273,14 +281,17 @@ impl Bank {
     }
 
     /// χ, θ (row-major h×p), ρ (row-major h×(nf·nb)), allocation rows and command of pattern i.
-    pub fn estimates(&self, i: usize) -> (&[f64], &[f64], &[f64], &[RowState], &[f64]) {
+    pub fn view(&self, i: usize) -> PatternView<'_> {
         let c = &self.comps[i];
-        (c.chi.as_slice(), c.theta.as_slice(), c.rho.as_slice(), &c.map.rows, c.command.as_slice())
+        PatternView { chi: c.chi.as_slice(), theta: c.theta.as_slice(), rho: c.rho.as_slice(), rows: &c.map.rows, command: c.command.as_slice() }
     }
 
-    /// The known boxes the estimates must stay in: (θ hull, ρ hull per actuator/component).
-    pub fn estimate_boxes(&self) -> (Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>) {
-        (self.config.theta_box.iter().map(|&b| hull0(b)).collect(), self.config.rho_box.iter().map(|v| v.iter().map(|&b| hull0(b)).collect()).collect())
+    /// The boxes the estimates must stay in (the known boxes widened to contain 0).
+    pub fn estimate_boxes(&self) -> EstimateBoxes {
+        EstimateBoxes {
+            theta: self.config.theta_box.iter().map(|&b| hull0(b)).collect(),
+            rho: self.config.rho_box.iter().map(|v| v.iter().map(|&b| hull0(b)).collect()).collect(),
+        }
     }
 
     /// Sets every estimate to its nominal value for the case that pattern `truth` is the true
@@ -292,12 +303,12 @@ impl Bank {
             let chi = if i == truth { 1.0 } else { 0.0 };
             c.chi.fill(chi);
             for r in 0..c.pattern.healthy.len() {
-                for l in 0..self.p {
-                    c.theta[(l, r)] = chi * theta_star[l];
+                for (l, th) in theta_star.iter().enumerate().take(self.p) {
+                    c.theta[(l, r)] = chi * th;
                 }
                 for (k, &j) in c.pattern.failed.iter().enumerate() {
-                    for b in 0..nb {
-                        c.rho[(k * nb + b, r)] = chi * rho_star[j][b];
+                    for (b, rh) in rho_star[j].iter().enumerate().take(nb) {
+                        c.rho[(k * nb + b, r)] = chi * rh;
                     }
                 }
             }

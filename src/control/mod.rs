@@ -20,7 +20,7 @@ pub mod slotine_li;
 use nalgebra::{DMatrix, DVector};
 
 pub use backstepping::Backstepping;
-pub use bank::{AllocationSetup, Bank, BankConfig, StepStats};
+pub use bank::{AllocationSetup, Bank, BankConfig, EstimateBoxes, StepStats};
 pub use patterns::{build_patterns, Pattern, PatternSpec};
 pub use slotine_li::SlotineLi;
 
