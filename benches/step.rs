@@ -1,1 +1,249 @@
-fn main(){}
+//! One control step of the ch. 6 bank, fixed against QP allocation, and whole-run throughput.
+//!
+//! Scenario `ch6_lock_in_place_limited` (built in): three patterns (no failure, τ1 failed, τ2
+//! failed), limits ±150 N; τ1 is stuck at 20 N over [50, 100) s and τ2 locks at −30 N from
+//! 150 s. Before the first failure the commands stay inside the limits (τ2 peaks just under
+//! 150 N near t ≈ 0.75 s), so the QP only meets its bounds after a failure; the longest such
+//! stretch follows the τ2 lock, t ≈ 150.05–154.1 s, where τ2 sits at +150 N.
+//!
+//! * `step/ch6/{fixed,qp_auto,qp_clarabel}`: `bank.command(t, &sig, &mut τ)` + `bank.adapt(&sig)`.
+//!   The state is realistic: the scenario's own loop ([`Simulation::run`]) is run up to
+//!   [`STATE_AT_S`], and the signals are computed at its final state. The plant is then frozen;
+//!   so that repeated adaptation at the frozen state does not walk the estimates away from it
+//!   (to the projection bounds, after hundreds of simulated seconds), the adaptive error `e_a`
+//!   alternates sign from one iteration to the next. That costs exactly what the real step
+//!   costs (`command` does not read `e_a`; `adapt` does the same work for either sign) and
+//!   makes consecutive updates cancel, since the regressors of the next command are the same as
+//!   long as the active set is. The setup checks the state saturates (QP: a row at a bound and
+//!   a Clarabel solve per step; fixed: a command beyond the limits) and prints the per-step
+//!   solve counts; the QP cases check again after measuring that a row is still at a bound.
+//! * `run/ch6_lock_in_place/{fixed,qp}`: [`Simulation::run`] of the first [`RUN_S`] of the
+//!   scenario with the metrics recorder attached (as `afc run` has, no file output); the build
+//!   is setup, not timed. Throughput is in control steps. No bound is met in that window, so
+//!   the QP run takes the closed-form path on every solve (the count is printed).
+//!
+//! No timing is asserted anywhere.
+
+use afc::builtin;
+use afc::control::{Family, FamilySignals};
+use afc::scenario::{self, AllocationMode, Overrides, Scenario, SolverChoice};
+use afc::sim::Simulation;
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use nalgebra::DVector;
+use std::hint::black_box;
+use std::time::Duration;
+
+const SCENARIO: &str = "ch6_lock_in_place_limited";
+/// Simulated time at which the state is frozen for the per-step benchmark: 2 s after the τ2
+/// lock, where the QP holds τ2 at its +150 N bound (auto: Clarabel on part of the three
+/// compensators' solves, the rest closed form; the counts are printed).
+const STATE_AT_S: f64 = 152.0;
+/// Duration of the whole-run benchmark.
+const RUN_S: f64 = 5.0;
+
+fn scenario_with_duration(duration: f64) -> Scenario {
+    let text = builtin::find(SCENARIO).expect("built-in scenario");
+    let mut sc = scenario::parse(SCENARIO, SCENARIO, text).expect("valid scenario");
+    sc.file.simulation.duration = duration;
+    // A scenario's failures must start inside its duration; the ones after the shortened end
+    // cannot affect the run, so they are dropped.
+    sc.file.failures.retain(|f| f.start < duration);
+    sc
+}
+
+const FIXED: Overrides = Overrides {
+    allocation: Some(AllocationMode::Fixed),
+    solver: None,
+};
+const QP_AUTO: Overrides = Overrides {
+    allocation: Some(AllocationMode::Qp),
+    solver: None,
+};
+const QP_CLARABEL: Overrides = Overrides {
+    allocation: Some(AllocationMode::Qp),
+    solver: Some(SolverChoice::Clarabel),
+};
+
+/// A bank at a realistic, saturating state, and the signals there (`e_a` both ways).
+struct StepFixture {
+    sim: Simulation,
+    t: f64,
+    sig: FamilySignals,
+    sig_reversed: FamilySignals,
+    tau: DVector<f64>,
+}
+
+fn any_row_at_bound(sim: &Simulation) -> bool {
+    (0..sim.bank.len()).any(|i| sim.bank.view(i).rows.iter().any(|r| r.is_active()))
+}
+
+fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
+    let sc = scenario_with_duration(STATE_AT_S);
+    let mut built = sc.build(ov).expect("scenario builds");
+    let outcome = built
+        .simulation
+        .run(&built.info, &mut [])
+        .expect("warm-up run");
+    let mut sim = built.simulation;
+    let t = outcome.steps as f64 * sim.timing.sample_period;
+    let x = outcome.final_state;
+    let (n, m, p, _) = sim.bank.dims();
+    let mut sig = FamilySignals::zeros(n, m, p);
+    match &mut sim.family {
+        Family::Backstepping(bs) => bs.signals(
+            sim.plant.as_backstepping().expect("backstepping plant"),
+            &x,
+            &sim.reference,
+            t,
+            &mut sig,
+        ),
+        Family::SlotineLi(sl) => sl.signals(
+            sim.plant.as_lagrangian().expect("Lagrangian plant"),
+            &x,
+            &sim.reference,
+            t,
+            &mut sig,
+        ),
+    }
+    let mut sig_reversed = sig.clone();
+    sig_reversed.e_a.neg_mut();
+    let mut tau = DVector::zeros(m);
+    // One untimed step at the frozen state: the checks below, and the rate box / last command
+    // of the bank settle on this state.
+    let stats = sim.bank.command(t, &sig, &mut tau).expect("command");
+    sim.bank.adapt(&sig);
+    let stats2 = sim.bank.command(t, &sig, &mut tau).expect("command");
+    sim.bank.adapt(&sig_reversed);
+    let limit = sim
+        .limits
+        .upper
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "{name}: t = {t:.3} s, τ_c = {:.1?}, |e_a| = {:.3e}, per step: {} QP solves, {} Clarabel, {} fallbacks, {} pinned; rows at a bound: {}",
+        tau.as_slice(),
+        sig.e_a.norm(),
+        stats2.qp_solves,
+        stats2.clarabel_solves,
+        stats2.fallbacks,
+        stats2.pinned,
+        any_row_at_bound(&sim)
+    );
+    if sim.bank.is_qp() {
+        assert!(
+            any_row_at_bound(&sim),
+            "{name}: no allocation row at a bound: the state does not saturate the QP"
+        );
+        assert!(
+            stats.clarabel_solves >= 1 && stats2.clarabel_solves >= 1,
+            "{name}: Clarabel did not run"
+        );
+        assert_eq!(
+            stats.fallbacks + stats2.fallbacks,
+            0,
+            "{name}: fallback solves"
+        );
+    } else {
+        assert!(
+            tau.amax() > limit,
+            "{name}: the fixed command {tau} is inside the limits: not the saturating state"
+        );
+    }
+    StepFixture {
+        sim,
+        t,
+        sig,
+        sig_reversed,
+        tau,
+    }
+}
+
+fn bench_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("step/ch6");
+    for (name, ov) in [
+        ("fixed", FIXED),
+        ("qp_auto", QP_AUTO),
+        ("qp_clarabel", QP_CLARABEL),
+    ] {
+        let mut fx = step_fixture(&format!("step/ch6/{name}"), ov);
+        let mut k = 0u64;
+        let mut clarabel_solves = 0u64;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let StepFixture {
+                    sim,
+                    t,
+                    sig,
+                    sig_reversed,
+                    tau,
+                } = &mut fx;
+                let stats = sim
+                    .bank
+                    .command(*t, black_box(&*sig), tau)
+                    .expect("command");
+                sim.bank
+                    .adapt(if k & 1 == 0 { &*sig } else { &*sig_reversed });
+                k = k.wrapping_add(1);
+                clarabel_solves += u64::from(stats.clarabel_solves);
+                black_box((tau[0], stats))
+            })
+        });
+        eprintln!(
+            "step/ch6/{name}: {:.3} Clarabel solves per measured step",
+            clarabel_solves as f64 / k.max(1) as f64
+        );
+        if fx.sim.bank.is_qp() {
+            assert!(
+                any_row_at_bound(&fx.sim),
+                "step/ch6/{name}: the state stopped saturating while measured"
+            );
+        }
+    }
+    group.finish();
+}
+
+fn bench_run(c: &mut Criterion) {
+    let mut group = c.benchmark_group("run/ch6_lock_in_place");
+    group.sample_size(10);
+    let sc = scenario_with_duration(RUN_S);
+    for (name, ov) in [("fixed", FIXED), ("qp", QP_AUTO)] {
+        let steps = sc
+            .build(ov)
+            .expect("scenario builds")
+            .simulation
+            .timing
+            .steps();
+        group.throughput(Throughput::Elements(steps));
+        group.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || sc.build(ov).expect("scenario builds"),
+                |built| {
+                    built
+                        .simulation
+                        .run(&built.info, &mut [&mut built.metrics])
+                        .expect("run")
+                },
+                BatchSize::PerIteration,
+            )
+        });
+        let mut built = sc.build(ov).expect("scenario builds");
+        built
+            .simulation
+            .run(&built.info, &mut [&mut built.metrics])
+            .expect("run");
+        let summary = built.metrics.summary(Vec::new());
+        eprintln!(
+            "run/ch6_lock_in_place/{name}: {steps} steps, {} Clarabel solves",
+            summary.clarabel_solves
+        );
+    }
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    targets = bench_step, bench_run
+}
+criterion_main!(benches);

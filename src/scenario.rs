@@ -30,10 +30,12 @@ pub struct ScenarioError {
 
 impl std::fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // line 0: no position (the file could not be read)
+        let at = if self.line == 0 { self.file.clone() } else { format!("{}:{}:{}", self.file, self.line, self.column) };
         if self.field.is_empty() {
-            write!(f, "{}:{}:{}: {}", self.file, self.line, self.column, self.message)
+            write!(f, "{at}: {}", self.message)
         } else {
-            write!(f, "{}:{}:{}: field `{}`: {}", self.file, self.line, self.column, self.field, self.message)
+            write!(f, "{at}: field `{}`: {}", self.field, self.message)
         }
     }
 }
@@ -137,6 +139,7 @@ pub struct ControllerSpec {
     #[serde(default)]
     pub gamma_theta: Option<f64>,
     pub gamma_rho: f64,
+    #[serde(default, deserialize_with = "intervals")]
     pub theta_box: Option<Vec<[f64; 2]>>,
     pub theta_init: Option<Vec<f64>>,
     pub chi_init: ScalarOrList,
@@ -146,10 +149,22 @@ pub struct ControllerSpec {
     pub rho_box: BoxSpec,
 }
 
+/// A list of `[lower, upper]` intervals, rejecting intervals of another length (the
+/// deserializer of `[f64; 2]` would silently drop extra numbers).
+fn intervals<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 2]>>, D::Error> {
+    let list: Vec<Vec<f64>> = Vec::deserialize(d)?;
+    let each = list.iter().enumerate().map(|(i, b)| {
+        <[f64; 2]>::try_from(b.as_slice()).map_err(|_| serde::de::Error::custom(format!("expected intervals [lower, upper] of 2 numbers; interval {i} has {}", b.len())))
+    });
+    each.collect::<Result<Vec<_>, _>>().map(Some)
+}
+
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum BasisSpec {
-    Constant,
+    /// (a struct variant, so that `deny_unknown_fields` applies: serde lets unit variants of
+    /// an internally tagged enum ignore extra keys)
+    Constant {},
     Sinusoid {
         omega: f64,
         #[serde(default)]
@@ -175,7 +190,7 @@ pub enum BasisSpec {
 impl BasisSpec {
     fn to_basis(self) -> Basis {
         match self {
-            BasisSpec::Constant => Basis::Constant,
+            BasisSpec::Constant {} => Basis::Constant,
             BasisSpec::Sinusoid { omega, phase } => Basis::Sinusoid { omega, phase },
             BasisSpec::Square { period, start } => Basis::Square { period, start },
             BasisSpec::SquareHigh { period, start } => Basis::SquareHigh { period, start },
@@ -228,7 +243,8 @@ pub enum SolverChoice {
 pub enum FixedRuleFile {
     Select { actuators: Vec<usize> },
     Share { groups: Vec<Vec<usize>> },
-    Pinv,
+    /// (a struct variant so that unknown keys are rejected, see [`BasisSpec::Constant`])
+    Pinv {},
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
@@ -271,7 +287,8 @@ pub struct ReferenceSpec {
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum SignalSpec {
-    Complete,
+    /// (a struct variant so that unknown keys are rejected, see [`BasisSpec::Constant`])
+    Complete {},
     Constant {
         value: f64,
     },
@@ -408,47 +425,87 @@ impl<'a> Locator<'a> {
         span
     }
 
+    /// Span of the last key of `path` if the whole path exists, and the array length of its
+    /// value (0 if not an array).
+    fn key_span(&self, path: &str) -> Option<(Range<usize>, usize)> {
+        use toml::de::{DeTable, DeValue};
+        let (doc, _) = DeTable::parse_recoverable(self.text);
+        let mut key_span = None;
+        let root = DeValue::Table(doc.into_inner());
+        let mut value = &root;
+        for seg in parse_path(path) {
+            match (seg, value) {
+                (Seg::Key(k), DeValue::Table(t)) => {
+                    let (key, v) = t.iter().find(|(key, _)| key.get_ref() == k)?;
+                    key_span = Some(key.span());
+                    value = v.get_ref();
+                }
+                (Seg::Index(i), DeValue::Array(a)) => {
+                    key_span = None;
+                    value = a.get(i)?.get_ref();
+                }
+                _ => return None,
+            }
+        }
+        let len = if let DeValue::Array(a) = value { a.len() } else { 0 };
+        key_span.map(|s| (s, len))
+    }
+
     fn error(&self, path: &str, message: impl Into<String>) -> ScenarioError {
         let (line, column) = line_col(self.text, self.span(path).start);
         ScenarioError { file: self.file.clone(), line, column, field: path.to_string(), message: message.into() }
     }
 
-    /// The dotted path of the innermost key whose value contains `offset`.
+    /// The dotted path of the innermost key whose key or value contains `offset` (or whose
+    /// table header does), "" if none.
+    ///
+    /// Standard tables (`[controller]`) and arrays of tables (`[[failure]]`) are spanned by
+    /// their header only, so they are searched whatever their span; the text is parsed with
+    /// recovery so that a syntax error still finds the key around it.
     fn path_at(&self, offset: usize) -> String {
         use toml::de::{DeTable, DeValue};
-        fn walk(v: &DeValue<'_>, offset: usize, path: &mut String) {
+        fn contains(s: &Range<usize>, offset: usize) -> bool {
+            s.start <= offset && offset < s.end.max(s.start + 1)
+        }
+        fn walk(v: &DeValue<'_>, offset: usize, path: &str) -> Option<String> {
             match v {
                 DeValue::Table(t) => {
                     for (k, val) in t.iter() {
-                        let s = val.span();
-                        let ks = k.span();
-                        if (s.start <= offset && offset < s.end.max(s.start + 1)) || (ks.start <= offset && offset < ks.end) {
-                            if !path.is_empty() {
-                                path.push('.');
+                        let p = if path.is_empty() { k.get_ref().to_string() } else { format!("{path}.{}", k.get_ref()) };
+                        if contains(&k.span(), offset) {
+                            return Some(p);
+                        }
+                        let container = matches!(val.get_ref(), DeValue::Table(_) | DeValue::Array(_));
+                        if container || contains(&val.span(), offset) {
+                            if let Some(deeper) = walk(val.get_ref(), offset, &p) {
+                                return Some(deeper);
                             }
-                            path.push_str(k.get_ref());
-                            walk(val.get_ref(), offset, path);
-                            return;
+                        }
+                        if contains(&val.span(), offset) {
+                            return Some(p);
                         }
                     }
+                    None
                 }
                 DeValue::Array(a) => {
                     for (i, val) in a.iter().enumerate() {
-                        let s = val.span();
-                        if s.start <= offset && offset < s.end.max(s.start + 1) {
-                            path.push_str(&format!("[{i}]"));
-                            walk(val.get_ref(), offset, path);
-                            return;
+                        let p = format!("{path}[{i}]");
+                        if matches!(val.get_ref(), DeValue::Table(_)) || contains(&val.span(), offset) {
+                            if let Some(deeper) = walk(val.get_ref(), offset, &p) {
+                                return Some(deeper);
+                            }
+                        }
+                        if contains(&val.span(), offset) {
+                            return Some(p);
                         }
                     }
+                    None
                 }
-                _ => {}
+                _ => None,
             }
         }
-        let Ok(doc) = DeTable::parse(self.text) else { return String::new() };
-        let mut path = String::new();
-        walk(&DeValue::Table(doc.get_ref().clone()), offset, &mut path);
-        path
+        let (doc, _) = DeTable::parse_recoverable(self.text);
+        walk(&DeValue::Table(doc.get_ref().clone()), offset, "").unwrap_or_default()
     }
 }
 
@@ -493,9 +550,46 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
     let loc = Locator { file: file.to_string(), text };
     let parsed: ScenarioFile = toml::from_str(text).map_err(|e: toml::de::Error| {
         let span = e.span().unwrap_or(0..0);
-        let (line, column) = line_col(text, span.start);
-        let field = loc.path_at(span.start);
-        let message = e.message().trim().replace('\n', " ");
+        let (mut line, mut column) = line_col(text, span.start);
+        // an empty span is the document itself (e.g. a missing top-level table)
+        let mut field = if span.is_empty() { String::new() } else { loc.path_at(span.start) };
+        let mut message = e.message().trim().replace('\n', " ");
+        // serde's message for an untagged enum names the Rust type: say what is expected
+        if let Some(ty) = message.strip_prefix("data did not match any variant of untagged enum ") {
+            let expected = match ty {
+                "ScalarOrList" => Some("expected a number, or a list of numbers (one per listed pattern)"),
+                "BoxSpec" => Some("expected an interval [lower, upper], or a list of intervals (one per basis function)"),
+                _ => None,
+            };
+            if let Some(expected) = expected {
+                message = expected.to_string();
+            }
+        }
+        // a missing key is located at its table: name the key itself
+        if let Some(key) = message.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
+            field = if field.is_empty() { key.to_string() } else { format!("{field}.{key}") };
+        }
+        // an unknown key inside an internally tagged table (`[system]`, `signal = {..}`) is
+        // reported at the table: point at the key itself
+        if let Some(key) = message.strip_prefix("unknown field `").and_then(|m| m.split('`').next()) {
+            let last = field.rsplit('.').next().unwrap_or_default();
+            if last != key {
+                let candidate = if field.is_empty() { key.to_string() } else { format!("{field}.{key}") };
+                // in an array of such tables (`basis = [{..}]`) the error has the array's span:
+                // take the element with that key if only one has it
+                let len = loc.key_span(&field).map_or(0, |(_, len)| len);
+                let mut in_elements = (0..len).map(|i| format!("{field}[{i}].{key}")).filter_map(|c| loc.key_span(&c).map(|(s, _)| (c, s)));
+                let found = match (loc.key_span(&candidate), in_elements.next(), in_elements.next()) {
+                    (Some((s, _)), _, _) => Some((candidate, s)),
+                    (None, Some(only), None) => Some(only),
+                    _ => None,
+                };
+                if let Some((c, s)) = found {
+                    (line, column) = line_col(text, s.start);
+                    field = c;
+                }
+            }
+        }
         ScenarioError { file: file.to_string(), line, column, field, message }
     })?;
     let scenario = Scenario { name: name.to_string(), path: file.to_string(), text: text.to_string(), file: parsed };
@@ -657,7 +751,7 @@ impl Scenario {
                 }
             }
             let signal = match fs.signal {
-                SignalSpec::Complete => FailureSignal::complete(),
+                SignalSpec::Complete {} => FailureSignal::complete(),
                 SignalSpec::Constant { value } => FailureSignal { terms: vec![(Basis::Constant, check_finite(&loc, &p("signal.value"), value)?)] },
                 SignalSpec::Sinusoid { amplitude, omega, phase } => {
                     check_finite(&loc, &p("signal.omega"), omega)?;
@@ -684,7 +778,10 @@ impl Scenario {
         // --- bank
         let spec = match (&f.bank.patterns, f.bank.up_to) {
             (Some(list), None) => {
-                let mut sets = Vec::new();
+                if list.is_empty() {
+                    return Err(loc.error("bank.patterns", "expected at least one pattern (`[]` is the healthy system)"));
+                }
+                let mut sets: Vec<Vec<usize>> = Vec::new();
                 for (i, set) in list.iter().enumerate() {
                     let mut s = Vec::new();
                     for (k, &u) in set.iter().enumerate() {
@@ -692,6 +789,17 @@ impl Scenario {
                             return Err(loc.error(&format!("bank.patterns[{i}][{k}]"), format!("expected a unit number 1..={}, got {u}", units.len())));
                         }
                         s.push(u - 1);
+                    }
+                    let mut sorted = s.clone();
+                    sorted.sort_unstable();
+                    sorted.dedup();
+                    if let Some(k) = sets.iter().position(|o| {
+                        let mut o = o.clone();
+                        o.sort_unstable();
+                        o.dedup();
+                        o == sorted
+                    }) {
+                        return Err(loc.error(&format!("bank.patterns[{i}]"), format!("expected distinct patterns; this one repeats bank.patterns[{k}]")));
                     }
                     sets.push(s);
                 }
@@ -900,7 +1008,7 @@ impl Scenario {
                         }
                     };
                     out.push(match &list[i] {
-                        FixedRuleFile::Pinv => FixedRuleSpec::Pinv,
+                        FixedRuleFile::Pinv {} => FixedRuleSpec::Pinv,
                         FixedRuleFile::Select { actuators } => {
                             if actuators.len() < n {
                                 return Err(loc.error(&format!("allocation.fixed[{i}].actuators"), format!("expected at least {n} actuators")));
@@ -956,8 +1064,8 @@ impl Scenario {
                 left_out.push(format!("note: the failure of {} is not among the bank's patterns; the controller has no compensator for it", acts.iter().map(|a| format!("u{}", a + 1)).collect::<Vec<_>>().join("+")));
             }
         }
-        let (theta_hull, rho_hull) = bank.estimate_boxes();
-        let metrics = MetricsRecorder::new(schedule.event_times(sim.duration), sim.duration, lower.clone(), upper.clone(), theta_hull, rho_hull);
+        let boxes = bank.estimate_boxes();
+        let metrics = MetricsRecorder::new(schedule.event_times(sim.duration), sim.duration, lower.clone(), upper.clone(), boxes.theta, boxes.rho);
         let mut parameters = vec![
             ("allocation".to_string(), mode.name().to_string()),
             ("solver".to_string(), format!("{solver:?}").to_lowercase()),
