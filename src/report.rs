@@ -43,7 +43,7 @@ pub fn table(description: &str, runs: &[&Summary], notes: &[String]) -> String {
     let nseg = first.segments.len();
     for k in 0..nseg {
         let seg = &first.segments[k];
-        let _ = writeln!(s, "segment {:.0}–{:.0} s", seg.start_s, seg.end_s);
+        let _ = writeln!(s, "segment {}–{} s", seg.start_s, seg.end_s);
         let mut row = |label: &str, f: &dyn Fn(&crate::metrics::Segment) -> String| {
             let _ = write!(s, "  {label:<32}");
             for r in runs {

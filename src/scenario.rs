@@ -425,6 +425,39 @@ impl<'a> Locator<'a> {
         span
     }
 
+    /// For a syntax error from an unclosed array or inline table: the path of that value, the
+    /// offset of its opening bracket and the parser's message (the first error the parser
+    /// reports is usually a consequence, far from the bracket).
+    fn unclosed(&self) -> Option<(String, usize, String)> {
+        use toml::de::{DeTable, DeValue};
+        fn walk(v: &DeValue<'_>, path: &str, end: usize, text: &str, best: &mut Option<(String, usize)>) {
+            let children: Vec<(String, &toml::Spanned<DeValue<'_>>)> = match v {
+                DeValue::Table(t) => t.iter().map(|(k, val)| (if path.is_empty() { k.get_ref().to_string() } else { format!("{path}.{}", k.get_ref()) }, val)).collect(),
+                DeValue::Array(a) => a.iter().enumerate().map(|(i, val)| (format!("{path}[{i}]"), val)).collect(),
+                _ => return,
+            };
+            for (p, val) in children {
+                let s = val.span();
+                let open = match val.get_ref() {
+                    DeValue::Array(_) => Some('['),
+                    DeValue::Table(_) => Some('{'),
+                    _ => None,
+                };
+                let opens = open.is_some_and(|c| text.get(s.start..).is_some_and(|t| t.starts_with(c)));
+                if opens && s.end == end && best.as_ref().is_none_or(|b| s.start < b.1) {
+                    *best = Some((p.clone(), s.start));
+                }
+                walk(val.get_ref(), &p, end, text, best);
+            }
+        }
+        let (doc, errors) = DeTable::parse_recoverable(self.text);
+        let e = errors.iter().find(|e| e.message().starts_with("unclosed"))?;
+        let end = e.span()?.end;
+        let mut best = None;
+        walk(&DeValue::Table(doc.into_inner()), "", end, self.text, &mut best);
+        best.map(|(p, start)| (p, start, e.message().trim().replace('\n', " ")))
+    }
+
     /// Span of the last key of `path` if the whole path exists, and the array length of its
     /// value (0 if not an array).
     fn key_span(&self, path: &str) -> Option<(Range<usize>, usize)> {
@@ -554,6 +587,19 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
         // an empty span is the document itself (e.g. a missing top-level table)
         let mut field = if span.is_empty() { String::new() } else { loc.path_at(span.start) };
         let mut message = e.message().trim().replace('\n', " ");
+        if message == "duplicate key" {
+            if let Some(key) = text.get(span.clone()) {
+                message = format!("duplicate key `{key}`; expected each key once per table");
+            }
+        }
+        // a syntax error from an unclosed bracket: point at the bracket
+        if toml::de::DeTable::parse(text).is_err() {
+            if let Some((path, start, msg)) = loc.unclosed() {
+                (line, column) = line_col(text, start);
+                field = path;
+                message = msg;
+            }
+        }
         // serde's message for an untagged enum names the Rust type: say what is expected
         if let Some(ty) = message.strip_prefix("data did not match any variant of untagged enum ") {
             let expected = match ty {
@@ -769,7 +815,8 @@ impl Scenario {
                 let o: &FailureEvent = other;
                 let overlap = o.unit == ev.unit && ev.start < o.end.unwrap_or(f64::INFINITY) && o.start < ev.end.unwrap_or(f64::INFINITY);
                 if overlap {
-                    return Err(loc.error(&p("start"), format!("overlaps failure[{k}] of the same unit")));
+                    let until = o.end.map_or("the end".to_string(), |e| format!("{e} s"));
+                    return Err(loc.error(&p("start"), format!("overlaps failure[{k}] of the same unit ({} s to {until}); expected the failures of one unit not to overlap", o.start)));
                 }
             }
             events.push(ev);

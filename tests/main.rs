@@ -6,3 +6,4 @@ mod bank;
 mod models;
 mod realtime;
 mod scenarios;
+mod cli;
