@@ -36,8 +36,10 @@
 //!
 //! The limits bind the *total* command, so the compensators allocate in turn, most likely
 //! pattern first (largest mean χ; ties by bank order), each into the room the earlier ones
-//! left: `[τ_min − Σ_earlier, τ_max − Σ_earlier]`, intersected with the rate box around the
-//! last total command. With no bound active the local map is the weighted pseudo-inverse and
+//! left: `[τ_min − Σ_earlier, τ_max − Σ_earlier]`. Rate limits bind the change of the total:
+//! each of the N compensators may move its own command by at most `r T_s / N` per step (a box
+//! around its previous command, intersected with its room), so the total moves by at most
+//! `r T_s` and the plant's rate limiter never has to act. With no bound active the local map is the weighted pseudo-inverse and
 //! the QP bank is the fixed `pinv` bank, number for number.
 
 use super::{FamilySignals, Pattern};
@@ -127,6 +129,8 @@ struct Compensator {
     demand: DVector<f64>,
     /// scratch for pinning rows (QP mode)
     pin_rows: Vec<RowState>,
+    /// this compensator's command at the previous step (QP rate limits)
+    last_command: DVector<f64>,
 }
 
 /// The bank of compensators and its adaptive laws. All storage is allocated in [`Bank::new`].
@@ -145,7 +149,6 @@ pub struct Bank {
     qp_preferred: Vec<f64>,
     limits: Bounds,
     rate: DVector<f64>,
-    last_total: DVector<f64>,
     room: Bounds,
     order: Vec<usize>,
     is_qp: bool,
@@ -223,6 +226,7 @@ impl Bank {
                 command: DVector::zeros(h),
                 demand: DVector::zeros(n),
                 pin_rows: vec![RowState::Free; h],
+                last_command: DVector::zeros(h),
                 pattern: pat,
             });
             allocators.push(allocator);
@@ -249,7 +253,6 @@ impl Bank {
             room: limits.clone(),
             limits,
             rate,
-            last_total: DVector::zeros(m),
             is_qp,
             first_step: true,
             config,
@@ -343,7 +346,6 @@ impl Bank {
                 }
             }
         }
-        self.last_total.copy_from(tau_c);
         self.first_step = false;
         stats.allocation_ns = start.elapsed().as_nanos() as u64;
         Ok(stats)
@@ -353,21 +355,12 @@ impl Bank {
         // Most likely pattern first; stable sort keeps bank order on ties.
         let comps = &self.comps;
         self.order.sort_by(|&a, &b| comps[b].chi.mean().total_cmp(&comps[a].chi.mean()));
-        // Total box: limits ∩ rate box around the last total command.
+        // The room starts as the position limits; every compensator allocates into what the
+        // earlier ones left. Rate limits bind each compensator's change: with N compensators
+        // each may move by r·T_s/N per step, so the bank's total moves by at most r·T_s.
         self.room.lower.copy_from(&self.limits.lower);
         self.room.upper.copy_from(&self.limits.upper);
-        if !self.first_step {
-            self.room.intersect_rate(&self.last_total, &self.rate, self.config.sample_period);
-        } else {
-            // No last command yet: the rate box is centred on the first unconstrained command,
-            // i.e. only the position limits bind on the first step.
-            for j in 0..self.m {
-                if self.rate[j].is_finite() {
-                    self.room.lower[j] = if self.limits.lower[j].is_finite() { self.limits.lower[j] } else { -1e12 };
-                    self.room.upper[j] = if self.limits.upper[j].is_finite() { self.limits.upper[j] } else { 1e12 };
-                }
-            }
-        }
+        let rate_share = self.config.sample_period / self.comps.len() as f64;
         for oi in 0..self.order.len() {
             let c = &mut self.comps[self.order[oi]];
             let Allocator::Qp { qp, unconstrained } = &mut self.allocators[self.order[oi]] else { unreachable!() };
@@ -379,8 +372,28 @@ impl Bank {
             qp.b.copy_from(&c.b_h);
             qp.demand.copy_from(&c.demand);
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
-                qp.bounds.lower[r] = self.room.lower[j];
-                qp.bounds.upper[r] = self.room.upper[j];
+                let (mut lo, mut hi) = (self.room.lower[j], self.room.upper[j]);
+                if self.rate[j].is_finite() {
+                    if self.first_step {
+                        // no previous command: only the position limits bind (a finite stand-in
+                        // keeps the box structure the allocator was built for)
+                        lo = lo.max(-1e12);
+                        hi = hi.min(1e12);
+                    } else {
+                        let d = self.rate[j] * rate_share;
+                        let (rlo, rhi) = (c.last_command[r] - d, c.last_command[r] + d);
+                        if rhi < lo {
+                            hi = lo;
+                        } else if rlo > hi {
+                            lo = hi;
+                        } else {
+                            lo = lo.max(rlo);
+                            hi = hi.min(rhi);
+                        }
+                    }
+                }
+                qp.bounds.lower[r] = lo;
+                qp.bounds.upper[r] = hi;
                 qp.preferred[r] = self.qp_preferred[j];
             }
             let sol = qp.solve().map_err(|e| format!("pattern {}: {e}", c.pattern.name))?;
@@ -397,11 +410,11 @@ impl Bank {
             // pin such rows at the bound and re-map the rest, until every row fits.
             for _ in 0..c.pattern.healthy.len() {
                 let mut pinned = false;
-                for (r, &j) in c.pattern.healthy.iter().enumerate() {
+                for r in 0..c.pattern.healthy.len() {
                     if c.map.rows[r] != RowState::Free {
                         continue;
                     }
-                    let (lo, hi) = (self.room.lower[j], self.room.upper[j]);
+                    let (lo, hi) = (qp.bounds.lower[r], qp.bounds.upper[r]);
                     if c.command[r] > hi {
                         c.map.rows[r] = RowState::AtUpper;
                         pinned = true;
@@ -422,6 +435,7 @@ impl Bank {
                 self.room.lower[j] -= c.command[r];
                 self.room.upper[j] -= c.command[r];
             }
+            c.last_command.copy_from(&c.command);
         }
         // Sum in bank order (not allocation order), so that with no bound active the total is
         // the fixed bank's number for number.
