@@ -15,6 +15,7 @@ pub const SCENARIOS: &[(&str, &str)] = &[
     ("ch6_square_wave_basis_tuned", include_str!("../scenarios/ch6_square_wave_basis_tuned.toml")),
     ("ch6_lock_in_place_limited", include_str!("../scenarios/ch6_lock_in_place_limited.toml")),
     ("ch6_lock_in_place_limited_uniform", include_str!("../scenarios/ch6_lock_in_place_limited_uniform.toml")),
+    ("ch6_lock_in_place_rate_limited", include_str!("../scenarios/ch6_lock_in_place_rate_limited.toml")),
 ];
 
 /// What `afc` with no arguments compares: a limit-aware scenario.

@@ -83,3 +83,40 @@ fn limited_scenarios_qp_stays_inside_the_limits_and_tracks_no_worse() {
         assert!(fixed.estimates_inside_boxes);
     }
 }
+
+/// Records the bank's total command and whether the plant clipped.
+#[derive(Default)]
+struct Commands {
+    rows: Vec<(f64, Vec<f64>, bool)>,
+}
+impl afc::record::Recorder for Commands {
+    fn begin(&mut self, _: &afc::record::RunInfo) -> Result<(), afc::record::RecordError> {
+        Ok(())
+    }
+    fn step(&mut self, v: &afc::record::StepView<'_>) -> Result<(), afc::record::RecordError> {
+        self.rows.push((v.t, v.command.to_vec(), v.clipped));
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), afc::record::RecordError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn rate_limited_qp_moves_the_total_command_within_the_rate_box() {
+    let sc = scenario("ch6_lock_in_place_rate_limited", &[("duration = 200.0", "duration = 120.0"), ("start = 150.0", "start = 110.0")]);
+    let mut built = sc.build(Overrides { allocation: Some(AllocationMode::Qp), solver: None }).unwrap();
+    let mut rec = Commands::default();
+    built.simulation.run(&built.info, &mut [&mut rec]).unwrap();
+    let step = 500.0 * 1e-3;
+    for w in rec.rows.windows(2) {
+        for j in 0..3 {
+            let d = (w[1].1[j] - w[0].1[j]).abs();
+            assert!(d <= step * (1.0 + 1e-9), "t = {}: actuator {} moved {d} > {step}", w[1].0, j + 1);
+        }
+    }
+    // The plant clips only while a recovered actuator slews from its locked value (τ1 at 100 s).
+    for (t, _, clipped) in &rec.rows {
+        assert!(!clipped || (100.0..101.0).contains(t), "clipped at t = {t}");
+    }
+}
