@@ -4,7 +4,9 @@
 
 use afc::builtin;
 use afc::metrics::Summary;
+use afc::record::csv::CsvRecorder;
 use afc::record::mcap::McapRecorder;
+use afc::record::svg::SvgPlotRecorder;
 use afc::record::Recorder;
 use afc::scenario::{self, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -34,6 +36,9 @@ enum Command {
         /// print the summary as JSON on stdout (the table goes to stderr)
         #[arg(long)]
         json: bool,
+        /// also write the trajectory as CSV (<out>/<allocation>.csv)
+        #[arg(long)]
+        csv: bool,
     },
     /// Run a scenario with fixed and with QP allocation and show them side by side.
     Compare {
@@ -45,6 +50,9 @@ enum Command {
         /// print {"fixed": <summary>, "qp": <summary>} on stdout
         #[arg(long)]
         json: bool,
+        /// also write the trajectories as CSV
+        #[arg(long)]
+        csv: bool,
     },
     /// List the built-in scenarios (and any others in ./scenarios).
     List,
@@ -76,9 +84,9 @@ impl From<ScenarioError> for Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => compare(builtin::DEFAULT_SCENARIO, None, None, false),
-        Some(Command::Run { scenario, allocation, solver, out, json }) => run(&scenario, allocation, solver, out, json),
-        Some(Command::Compare { scenario, solver, out, json }) => compare(&scenario, solver, out, json),
+        None => compare(builtin::DEFAULT_SCENARIO, None, None, false, false),
+        Some(Command::Run { scenario, allocation, solver, out, json, csv }) => run(&scenario, allocation, solver, out, json, csv),
+        Some(Command::Compare { scenario, solver, out, json, csv }) => compare(&scenario, solver, out, json, csv),
         Some(Command::List) => list(),
     };
     match result {
@@ -118,20 +126,30 @@ fn overrides(allocation: Option<AllocationMode>, solver: Option<Solver>) -> Over
     }
 }
 
-/// Builds and runs one configuration, writing `<out>/<mode>.mcap` atomically.
-fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path) -> Result<(Summary, Vec<String>), Failure> {
+/// Builds and runs one configuration, writing `<out>/<mode>.mcap` and `<mode>.svg` (and
+/// `<mode>.csv` when asked), each atomically.
+fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(Summary, Vec<String>), Failure> {
     let mut built = sc.build(ov)?;
     let mode = sc.mode(ov).name();
     let mcap_path = out_dir.join(format!("{mode}.mcap"));
+    let svg_path = out_dir.join(format!("{mode}.svg"));
+    let csv_path = out_dir.join(format!("{mode}.csv"));
     let mut mcap = McapRecorder::new(&mcap_path, built.record_period);
+    let mut svg = SvgPlotRecorder::new(&svg_path, built.record_period);
+    let mut csv_rec = CsvRecorder::new(&csv_path, built.record_period);
     let outcome = {
-        let mut recorders: [&mut dyn Recorder; 2] = [&mut built.metrics, &mut mcap];
+        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics, &mut mcap, &mut svg];
+        if csv {
+            recorders.push(&mut csv_rec);
+        }
         built.simulation.run(&built.info, &mut recorders)
     }
     .map_err(|e| Failure::Run(format!("{} ({mode}): {e}", sc.path)))?;
     let mut summary = built.metrics.summary(built.patterns_left_out.clone());
     summary.wall_time_s = outcome.wall_time_s;
     summary.outputs.mcap = Some(mcap_path.display().to_string());
+    summary.outputs.svg = Some(svg_path.display().to_string());
+    summary.outputs.csv = csv.then(|| csv_path.display().to_string());
     Ok((summary, built.patterns_left_out))
 }
 
@@ -139,14 +157,14 @@ fn default_out(sc: &Scenario, out: Option<PathBuf>) -> PathBuf {
     out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name))
 }
 
-fn run(arg: &str, allocation: Option<Alloc>, solver: Option<Solver>, out: Option<PathBuf>, json: bool) -> Result<(), Failure> {
+fn run(arg: &str, allocation: Option<Alloc>, solver: Option<Solver>, out: Option<PathBuf>, json: bool, csv: bool) -> Result<(), Failure> {
     let sc = load(arg)?;
     let alloc = allocation.map(|a| match a {
         Alloc::Fixed => AllocationMode::Fixed,
         Alloc::Qp => AllocationMode::Qp,
     });
     let out = default_out(&sc, out);
-    let (summary, notes) = execute(&sc, overrides(alloc, solver), &out)?;
+    let (summary, notes) = execute(&sc, overrides(alloc, solver), &out, csv)?;
     let table = afc::report::table(&sc.file.description, &[&summary], &notes);
     if json {
         eprint!("{table}");
@@ -157,13 +175,13 @@ fn run(arg: &str, allocation: Option<Alloc>, solver: Option<Solver>, out: Option
     Ok(())
 }
 
-fn compare(arg: &str, solver: Option<Solver>, out: Option<PathBuf>, json: bool) -> Result<(), Failure> {
+fn compare(arg: &str, solver: Option<Solver>, out: Option<PathBuf>, json: bool, csv: bool) -> Result<(), Failure> {
     let sc = load(arg)?;
     let out = default_out(&sc, out);
     // Two independent runs, one per core.
     let (fixed, qp) = std::thread::scope(|s| {
-        let f = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Fixed), solver), &out));
-        let q = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Qp), solver), &out));
+        let f = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Fixed), solver), &out, csv));
+        let q = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Qp), solver), &out, csv));
         (f.join().expect("fixed run thread"), q.join().expect("qp run thread"))
     });
     let (fixed, notes) = fixed?;

@@ -79,6 +79,8 @@ pub struct PatternEstimates {
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Outputs {
     pub mcap: Option<String>,
+    pub svg: Option<String>,
+    pub csv: Option<String>,
 }
 
 /// The machine-readable summary of one run. These keys stay stable; more may be added.
@@ -278,7 +280,7 @@ impl MetricsRecorder {
             effort: (0..self.effort_peak.len()).map(|j| ActuatorEffort { actuator: j + 1, peak: self.effort_peak[j], rms: (self.effort_sq[j] / steps).sqrt() }).collect(),
             estimates_inside_boxes: self.inside.iter().all(|&b| b),
             estimates,
-            outputs: Outputs { mcap: None },
+            outputs: Outputs { mcap: None, svg: None, csv: None },
         }
     }
 }

@@ -59,9 +59,9 @@ pub fn table(description: &str, runs: &[&Summary], notes: &[String]) -> String {
         row("settling time [s]", &|g| opt(g.settling_time_s));
         row("saturated steps", &|g| format!("{:.2} %", 100.0 * g.saturation_fraction));
     }
-    let mcaps: Vec<String> = runs.iter().filter_map(|r| r.outputs.mcap.clone()).collect();
-    if !mcaps.is_empty() {
-        let _ = writeln!(s, "\nMCAP: {}", mcaps.join(", "));
+    let files: Vec<String> = runs.iter().flat_map(|r| [&r.outputs.mcap, &r.outputs.svg, &r.outputs.csv]).flatten().cloned().collect();
+    if !files.is_empty() {
+        let _ = writeln!(s, "\nwritten: {}", files.join(", "));
     }
     s
 }

@@ -6,7 +6,7 @@
 //! (ranges, lengths, consistency with the system) are located by looking the field's path up in
 //! a spanned parse of the same text. See README.md for the keys.
 
-use crate::control::bank::{fixed_allocator, FixedRuleSpec};
+use crate::control::bank::{fixed_allocator, FixedRuleSpec, QpRows};
 use crate::control::{build_patterns, AllocationSetup, Backstepping, Bank, BankConfig, Family, Pattern, PatternSpec, Reference, SlotineLi};
 use crate::failures::{Basis, FailureEvent, FailureSchedule, FailureSignal, FailureUnits};
 use crate::metrics::MetricsRecorder;
@@ -258,6 +258,17 @@ pub struct AllocationSpec {
     pub slack_weight: Option<f64>,
     #[serde(default)]
     pub solver: SolverChoice,
+    /// how a QP compensator forms its command: `solution` (default) or `local_map`
+    #[serde(default)]
+    pub qp_rows: QpRowsChoice,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum QpRowsChoice {
+    #[default]
+    Solution,
+    LocalMap,
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
@@ -1088,6 +1099,10 @@ impl Scenario {
                 upper: upper.clone(),
                 rate: rate.clone(),
                 settings: QpSettings { slack_weight, force_solver: solver == SolverChoice::Clarabel, ..QpSettings::default() },
+                rows: match a.qp_rows {
+                    QpRowsChoice::Solution => QpRows::Solution,
+                    QpRowsChoice::LocalMap => QpRows::LocalMap,
+                },
             },
         };
         let pattern_infos: Vec<PatternInfo> = patterns.iter().map(|p: &Pattern| PatternInfo { name: p.name.clone(), healthy: p.healthy.clone(), failed: p.failed.clone() }).collect();

@@ -861,7 +861,7 @@ fn run_json_summary_and_mcap() {
     assert!(mcap.is_file(), "{} missing", mcap.display());
     assert_eq!(
         entries(&out),
-        vec!["fixed.mcap".to_string()],
+        vec!["fixed.mcap".to_string(), "fixed.svg".to_string()],
         "no temporary file may remain"
     );
     let msgs = read_mcap(&mcap);
@@ -893,7 +893,7 @@ fn compare_json_has_both_allocations() {
     assert!(uint(&v["qp"], "qp_solves") > 0);
     assert_eq!(
         entries(&out),
-        vec!["fixed.mcap".to_string(), "qp.mcap".to_string()]
+        vec!["fixed.mcap".to_string(), "fixed.svg".to_string(), "qp.mcap".to_string(), "qp.svg".to_string()]
     );
 }
 
@@ -923,7 +923,7 @@ fn run_qp_with_clarabel_solves_qps() {
             "--solver clarabel, but clarabel_solves = {c}"
         );
     }
-    assert_eq!(entries(&out), vec!["qp.mcap".to_string()]);
+    assert_eq!(entries(&out), vec!["qp.mcap".to_string(), "qp.svg".to_string()]);
 }
 
 /// `afc list` lines as name → description.
@@ -1075,4 +1075,30 @@ fn mcap_passes_the_python_checker() {
             "{stdout}"
         );
     }
+}
+
+#[test]
+fn csv_and_svg_outputs() {
+    let dir = TempDir::new("csv_and_svg_outputs");
+    let file = dir.write("fast.toml", &fast_scenario());
+    let out = dir.path("out");
+    let stdout = ok(&["run", file.to_str().unwrap(), "--allocation", "qp", "--csv", "--json", "--out", out.to_str().unwrap()]);
+    let s: Value = serde_json::from_str(&stdout).unwrap();
+    let csv = PathBuf::from(s["outputs"]["csv"].as_str().expect("outputs.csv is set with --csv"));
+    let svg = PathBuf::from(s["outputs"]["svg"].as_str().expect("outputs.svg is always set"));
+    assert_eq!(entries(&out), vec!["qp.csv".to_string(), "qp.mcap".to_string(), "qp.svg".to_string()]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[0], "t");
+    assert!(header.contains(&"y_x_o1") && header.contains(&"cmd_3") && header.contains(&"chi_none"), "{header:?}");
+    // decimated every 10 ms over 2 s: 201 rows including the last step
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 201);
+    for r in &rows {
+        assert_eq!(r.split(',').count(), header.len());
+    }
+    let plot = std::fs::read_to_string(&svg).unwrap();
+    assert!(plot.starts_with("<svg") || plot.starts_with("<?xml"), "not an SVG");
+    assert!(!plot.contains("NaN"));
 }

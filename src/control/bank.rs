@@ -24,23 +24,39 @@
 //! θ, ρ in the convex hull of 0 and the known box of θ*, ρ* (they estimate `χ_i* θ*`, and
 //! χ_i* ∈ {0, 1}). The laws are integrated at the control rate (Euler) and projected by a clamp.
 //!
-//! **Allocation.** Fixed rules give `A_i` directly (offset 0). The QP variant works in two
-//! passes per compensator:
-//! 1. evaluate the rows with the unconstrained map (W-weighted `pinv`), take the demand
-//!    `d_i = B_H τ_unc` (with row-consistent estimates this is exactly the force the
-//!    compensator means to deliver: `χ w₀ + Yθ − Σ b_k ρ_kᵀf_ak`);
-//! 2. solve the QP for `d_i` and re-evaluate the rows with the QP's local map: free rows get
-//!    the local weighted pseudo-inverse and the known offset `o = −A_Fr B_S u_S`, rows at a
-//!    bound output the bound (zero regressors: they do not adapt while saturated). With
-//!    row-consistent estimates pass 2 reproduces the QP solution exactly.
+//! **Allocation.** Fixed rules give `A_i` directly (offset 0). A QP compensator first
+//! evaluates its rows with the unconstrained map (W-weighted `pinv`) and takes the demand
+//! `d_i = B_H τ_unc` — with row-consistent estimates exactly the force it means to deliver,
+//! `χ w₀ + Yθ − Σ b_k ρ_kᵀf_ak` — then solves the QP for `d_i` in the room it is given, and
+//! forms its command in one of two ways ([`QpRows`]):
+//!
+//! * `Solution` (default): the command is the QP solution u* plus as much (`α ∈ [0, 1]`) of the
+//!   null-space part `n = τ_unc − A_unc d_i` of the row-wise command as fits the room; the
+//!   regressors stay those of the unconstrained map. `B_H n = 0`, so whenever the demand fits
+//!   the room `B_H u = d_i = B_H τ_unc`: the plant receives exactly the force of the
+//!   unconstrained row-wise parameterization, so the adaptive laws with its regressors are the
+//!   exact ones; the command never leaves the room and is continuous in the state. With the
+//!   interior solution and all of n fitting, `u = τ_unc`, the fixed `pinv` bank's command.
+//! * `LocalMap` (DESIGN §2.5 literally): re-evaluate the rows with the QP's local map — free
+//!   rows get the local weighted pseudo-inverse and the known offset `o = −A_Fr B_S u_S`, rows
+//!   at a bound output the bound with zero regressors (they do not adapt while saturated). With
+//!   row-consistent estimates this reproduces u*; with the per-row estimates of a running bank
+//!   it does not, so rows pushed out of the room are pinned at the bound and the rest re-mapped.
+//!   Because the local map jumps when a row reaches its bound while the per-row estimates
+//!   differ, this variant can chatter at an active-set boundary (measured on
+//!   `ch4_lock_in_place_limited`: u1 swinging by 15 N from step to step during the u2 failure,
+//!   the error stalling at 4e-4 instead of converging); it is kept for comparison.
+//!
+//! With no bound active both reduce to the weighted pseudo-inverse — the QP bank is then the
+//! fixed `pinv` bank, number for number.
 //!
 //! The limits bind the *total* command, so the compensators allocate in turn, most likely
-//! pattern first (largest mean χ; ties by bank order), each into the room the earlier ones
+//! pattern first (largest mean χ, with a hysteresis of 0.02 so near-ties do not swap places
+//! every step), each into the room the earlier ones
 //! left: `[τ_min − Σ_earlier, τ_max − Σ_earlier]`. Rate limits bind the change of the total:
 //! each of the N compensators may move its own command by at most `r T_s / N` per step (a box
 //! around its previous command, intersected with its room), so the total moves by at most
-//! `r T_s` and the plant's rate limiter never has to act. With no bound active the local map is the weighted pseudo-inverse and
-//! the QP bank is the fixed `pinv` bank, number for number.
+//! `r T_s` and the plant's rate limiter never has to act.
 
 use super::{FamilySignals, Pattern};
 use crate::failures::Basis;
@@ -48,6 +64,10 @@ use crate::record::PatternView;
 use afc_allocation::{Bounds, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, RowState, SolvePath};
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
+
+/// How much larger a compensator's mean χ must be than its predecessor's before it takes its
+/// place in the allocation order (QP mode).
+pub const ORDER_HYSTERESIS: f64 = 0.02;
 
 /// The projection boxes: θ (p intervals) and ρ (per actuator, per basis function).
 #[derive(Debug, Clone, PartialEq)]
@@ -90,7 +110,20 @@ pub enum AllocationSetup {
     /// one rule per pattern; `weights` (m) serve the `pinv` rule
     Fixed { rules: Vec<FixedRuleSpec>, weights: Vec<f64> },
     /// W (m), u_p (m), and the actuator limits and rate limits (m; ±∞ / ∞ for none)
-    Qp { weights: Vec<f64>, preferred: Vec<f64>, lower: Vec<f64>, upper: Vec<f64>, rate: Vec<f64>, settings: QpSettings },
+    Qp { weights: Vec<f64>, preferred: Vec<f64>, lower: Vec<f64>, upper: Vec<f64>, rate: Vec<f64>, settings: QpSettings, rows: QpRows },
+}
+
+/// How a QP compensator turns its solution into rows of command and regressors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QpRows {
+    /// Command = the QP solution u*; regressors = those of the unconstrained map (pass 1).
+    /// Exact while the demand fits the room (`B_H u* = d`), continuous, never leaves the room.
+    #[default]
+    Solution,
+    /// DESIGN §2.5 literally: re-evaluate the rows with the local map (free rows: local
+    /// pseudo-inverse and offset; rows at a bound: the bound, zero regressors), pinning rows
+    /// that per-row estimates push out of the room.
+    LocalMap,
 }
 
 /// What one control step cost and did.
@@ -131,6 +164,8 @@ struct Compensator {
     pin_rows: Vec<RowState>,
     /// this compensator's command at the previous step (QP rate limits)
     last_command: DVector<f64>,
+    /// null-space part of the row-wise command (QP `Solution` rows)
+    null: DVector<f64>,
 }
 
 /// The bank of compensators and its adaptive laws. All storage is allocated in [`Bank::new`].
@@ -152,6 +187,7 @@ pub struct Bank {
     room: Bounds,
     order: Vec<usize>,
     is_qp: bool,
+    qp_rows: QpRows,
     first_step: bool,
 }
 
@@ -227,6 +263,7 @@ impl Bank {
                 demand: DVector::zeros(n),
                 pin_rows: vec![RowState::Free; h],
                 last_command: DVector::zeros(h),
+                null: DVector::zeros(h),
                 pattern: pat,
             });
             allocators.push(allocator);
@@ -254,6 +291,7 @@ impl Bank {
             limits,
             rate,
             is_qp,
+            qp_rows: if let AllocationSetup::Qp { rows, .. } = &setup { *rows } else { QpRows::default() },
             first_step: true,
             config,
         };
@@ -352,9 +390,17 @@ impl Bank {
     }
 
     fn command_qp(&mut self, sig: &FamilySignals, tau_c: &mut DVector<f64>, stats: &mut StepStats) -> Result<(), String> {
-        // Most likely pattern first; stable sort keeps bank order on ties.
-        let comps = &self.comps;
-        self.order.sort_by(|&a, &b| comps[b].chi.mean().total_cmp(&comps[a].chi.mean()));
+        // Most likely pattern first. Starting from the last step's order, a compensator moves
+        // ahead only when its mean χ exceeds its predecessor's by ORDER_HYSTERESIS: patterns
+        // with (nearly) equal χ would otherwise swap places from step to step, and the room each
+        // gets — hence the command — would chatter.
+        for i in 1..self.order.len() {
+            let mut k = i;
+            while k > 0 && self.comps[self.order[k]].chi.mean() > self.comps[self.order[k - 1]].chi.mean() + ORDER_HYSTERESIS {
+                self.order.swap(k, k - 1);
+                k -= 1;
+            }
+        }
         // The room starts as the position limits; every compensator allocates into what the
         // earlier ones left. Rate limits bind each compensator's change: with N compensators
         // each may move by r·T_s/N per step, so the bank's total moves by at most r·T_s.
@@ -404,32 +450,63 @@ impl Bank {
             if sol.path == SolvePath::Fallback {
                 stats.fallbacks += 1;
             }
-            c.map.copy_from(qp.local_map());
-            c.evaluate_rows(sig);
-            // Per-row estimates can push a free row slightly past the room the QP respected;
-            // pin such rows at the bound and re-map the rest, until every row fits.
-            for _ in 0..c.pattern.healthy.len() {
-                let mut pinned = false;
-                for r in 0..c.pattern.healthy.len() {
-                    if c.map.rows[r] != RowState::Free {
-                        continue;
+            match self.qp_rows {
+                QpRows::Solution => {
+                    // Command u* + α n: the QP's solution plus as much (α ∈ [0, 1]) of the
+                    // null-space part n = τ_unc − A_unc d of the row-wise command as fits the
+                    // room. B_H n = 0, so B_H u = d_i whenever the demand fits: the plant
+                    // receives exactly the force of the unconstrained row-wise
+                    // parameterization, whose regressors (pass 1) the laws keep. With the
+                    // interior solution and all of n fitting, u = τ_unc: the fixed pinv bank.
+                    let sol = qp.solution();
+                    c.null.copy_from(&c.command);
+                    c.null.gemv(-1.0, &c.map.map, &c.demand, 1.0);
+                    let mut alpha = 1.0f64;
+                    for r in 0..c.null.len() {
+                        let (u, nr) = (sol.u[r], c.null[r]);
+                        if nr > 0.0 {
+                            alpha = alpha.min((qp.bounds.upper[r] - u) / nr);
+                        } else if nr < 0.0 {
+                            alpha = alpha.min((qp.bounds.lower[r] - u) / nr);
+                        }
                     }
-                    let (lo, hi) = (qp.bounds.lower[r], qp.bounds.upper[r]);
-                    if c.command[r] > hi {
-                        c.map.rows[r] = RowState::AtUpper;
-                        pinned = true;
-                    } else if c.command[r] < lo {
-                        c.map.rows[r] = RowState::AtLower;
-                        pinned = true;
+                    let alpha = alpha.max(0.0);
+                    if !(sol.path == SolvePath::ClosedForm && alpha == 1.0) {
+                        c.command.copy_from(&sol.u);
+                        c.command.axpy(alpha, &c.null, 1.0);
+                    }
+                    c.map.rows.copy_from_slice(&qp.local_map().rows);
+                }
+                QpRows::LocalMap => {
+                    c.map.copy_from(qp.local_map());
+                    c.evaluate_rows(sig);
+                    // Per-row estimates can push a free row slightly past the room the QP
+                    // respected; pin such rows at the bound and re-map the rest, until every
+                    // row fits.
+                    for _ in 0..c.pattern.healthy.len() {
+                        let mut pinned = false;
+                        for r in 0..c.pattern.healthy.len() {
+                            if c.map.rows[r] != RowState::Free {
+                                continue;
+                            }
+                            let (lo, hi) = (qp.bounds.lower[r], qp.bounds.upper[r]);
+                            if c.command[r] > hi {
+                                c.map.rows[r] = RowState::AtUpper;
+                                pinned = true;
+                            } else if c.command[r] < lo {
+                                c.map.rows[r] = RowState::AtLower;
+                                pinned = true;
+                            }
+                        }
+                        if !pinned {
+                            break;
+                        }
+                        stats.pinned += 1;
+                        c.pin_rows.copy_from_slice(&c.map.rows);
+                        c.map.copy_from(qp.remap(&c.pin_rows));
+                        c.evaluate_rows(sig);
                     }
                 }
-                if !pinned {
-                    break;
-                }
-                stats.pinned += 1;
-                c.pin_rows.copy_from_slice(&c.map.rows);
-                c.map.copy_from(qp.remap(&c.pin_rows));
-                c.evaluate_rows(sig);
             }
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
                 self.room.lower[j] -= c.command[r];

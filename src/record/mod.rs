@@ -2,7 +2,9 @@
 //! [`StepView`] at every control step, and calls `finish` at the end. Recorders never change
 //! the run.
 
+pub mod csv;
 pub mod mcap;
+pub mod svg;
 
 use afc_allocation::RowState;
 

@@ -1,0 +1,1632 @@
+//! SVG plot recorder: at the end of a run, one self-contained SVG figure in the style of the
+//! thesis's plots.
+//!
+//! # The figure
+//!
+//! Stacked panels share the time axis (time tick labels under the last panel only):
+//!
+//! 1. one panel per controlled output: the output (solid) and its reference (dashed);
+//! 2. the tracking error norm ‖y − y_r‖₂ on a log₁₀ axis, values below
+//!    [`ERROR_FLOOR`] drawn at the floor (so an exact zero is a point at the bottom, not −∞);
+//! 3. the applied effort of every actuator;
+//! 4. the mean χ of every pattern, on [0, 1] (widened only if an estimate leaves it);
+//!    legend entries `pattern <name>`.
+//!
+//! Every time window with a constant, non-empty set of failed actuators is shaded light red
+//! behind every panel (`<rect class="failure">`) and labelled above the first panel, e.g.
+//! "u1 failed". The title names the scenario and the allocation; the subtitle the system,
+//! the controller family and the sampling. Each panel has axis ticks at 1/2/5×10ᵏ steps
+//! (decades on the log axis), an axis label and a legend on its right.
+//!
+//! The file is plain SVG 1.1: `<rect>`, `<line>`, `<polyline>`, `<text>`/`<tspan>` and `<g>`
+//! only, no scripts, no style sheets, no external fonts (the generic `sans-serif` family).
+//! Each curve is one `<polyline class="series" data-series="…">`.
+//!
+//! # Time → x
+//!
+//! The time axis runs from the first recorded time t₀ to t₁ = max(last recorded time, the
+//! run's duration) over the plot width: x = left + (t − t₀) / (t₁ − t₀) · width, where left
+//! and width are those of every panel's frame (`<rect class="frame">`). A failure still
+//! active at the end of the run is shaded up to t₁.
+//!
+//! Within the effort and χ panels, curves differ in colour and in line style (solid, dashed,
+//! dash-dotted, dotted), so that coinciding curves stay visible.
+//!
+//! # Decimation
+//!
+//! Steps are first decimated like the MCAP and CSV recorders (every N-th step,
+//! N = max(1, round(T_r / T_s)), plus the final step). Then each curve is cut down to at most
+//! [`MAX_POINTS`] points by min/max-preserving bucketing: the run's duration is split into
+//! [`MAX_POINTS`]/4 equal time buckets, and of the samples in a bucket only the first, the
+//! last, the smallest and the largest are kept (a bucket of up to four samples keeps them
+//! all), so spikes survive. Failure windows are tracked at every control step.
+//!
+//! # Errors and atomic write
+//!
+//! A non-finite value among the plotted signals (written or skipped by decimation) fails
+//! [`Recorder::step`], naming the field and the time. The temporary file is created next to
+//! the target at [`Recorder::begin`] and renamed onto it by a successful
+//! [`Recorder::finish`]; on any error, and when the recorder is dropped unfinished, it is
+//! removed.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::csv::{chi_mean, non_finite, AtomicFile, Decimator, FileRecorder, Session, Shape};
+use super::{RecordError, Recorder, RunInfo, StepView};
+
+/// The most points a curve has in the figure.
+pub const MAX_POINTS: usize = 2000;
+const BUCKETS: usize = MAX_POINTS / 4;
+
+/// Error norms below this are drawn at this value on the log axis.
+pub const ERROR_FLOOR: f64 = 1e-9;
+
+/// Records a run as an SVG figure (see the [module docs](self)).
+pub struct SvgPlotRecorder(FileRecorder<SvgSession>);
+
+impl SvgPlotRecorder {
+    /// A recorder writing the figure to `path`, sampling the curves every `record_period`
+    /// seconds of simulation time (0 samples every step).
+    pub fn new(path: impl Into<PathBuf>, record_period: f64) -> Self {
+        SvgPlotRecorder(FileRecorder::new(path.into(), record_period))
+    }
+
+    /// The target path.
+    pub fn path(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl Recorder for SvgPlotRecorder {
+    fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError> {
+        self.0.begin(info)
+    }
+
+    fn step(&mut self, view: &StepView<'_>) -> Result<(), RecordError> {
+        self.0.step(view)
+    }
+
+    fn finish(&mut self) -> Result<(), RecordError> {
+        self.0.finish()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// recording
+
+struct SvgSession {
+    target: String,
+    file: AtomicFile,
+    shape: Shape,
+    decimation: Decimator,
+    info: RunInfo,
+    /// the plotted values of a step: outputs, references, error norm, applied efforts, χ means
+    sample: Vec<f64>,
+    pending: Vec<f64>,
+    pending_t: f64,
+    pending_valid: bool,
+    reducer: Reducer,
+    failures: Failures,
+    t_first: Option<f64>,
+    t_last: f64,
+}
+
+/// Where the series of a run sit in a sample.
+#[derive(Clone, Copy)]
+struct Layout {
+    n: usize,
+    m: usize,
+    patterns: usize,
+}
+
+impl Layout {
+    fn of(info: &RunInfo) -> Self {
+        Layout {
+            n: info.output_names.len(),
+            m: info.actuators,
+            patterns: info.patterns.len(),
+        }
+    }
+    fn output(self, i: usize) -> usize {
+        i
+    }
+    fn reference(self, i: usize) -> usize {
+        self.n + i
+    }
+    fn error_norm(self) -> usize {
+        2 * self.n
+    }
+    fn applied(self, j: usize) -> usize {
+        2 * self.n + 1 + j
+    }
+    fn chi(self, p: usize) -> usize {
+        2 * self.n + 1 + self.m + p
+    }
+    fn len(self) -> usize {
+        2 * self.n + 1 + self.m + self.patterns
+    }
+}
+
+impl Session for SvgSession {
+    fn begin(target: &Path, info: &RunInfo, record_period: f64) -> Result<Self, RecordError> {
+        let name = target.display().to_string();
+        let other = |m: String| RecordError::Other(format!("{name}: {m}"));
+        let decimation = Decimator::new(info, record_period).map_err(other)?;
+        let shape = Shape::new(info).map_err(other)?;
+        if !(info.duration.is_finite() && info.duration > 0.0) {
+            return Err(other(format!(
+                "duration must be positive and finite, got {}",
+                info.duration
+            )));
+        }
+        let file = AtomicFile::create(target)?;
+        let len = Layout::of(info).len();
+        Ok(SvgSession {
+            target: name,
+            file,
+            shape,
+            decimation,
+            sample: Vec::with_capacity(len),
+            pending: Vec::with_capacity(len),
+            pending_t: 0.0,
+            pending_valid: false,
+            reducer: Reducer::new(info.duration, len),
+            failures: Failures::new(info.actuators),
+            t_first: None,
+            t_last: 0.0,
+            info: info.clone(),
+        })
+    }
+
+    fn step(&mut self, view: &StepView<'_>) -> Result<(), RecordError> {
+        let other = |m: String| RecordError::Other(format!("{}: {m}", self.target));
+        self.shape.check(view).map_err(other)?;
+        check_finite(view, &self.info).map_err(other)?;
+        self.failures.observe(view.t, view.failed);
+        self.t_first.get_or_insert(view.t);
+        self.t_last = view.t;
+        let s = &mut self.sample;
+        s.clear();
+        s.extend_from_slice(view.output);
+        s.extend_from_slice(view.reference);
+        s.push(view.error_norm);
+        s.extend_from_slice(view.applied);
+        s.extend(view.patterns.iter().map(|p| chi_mean(p.chi)));
+        if self.decimation.take(view.step) {
+            self.reducer.push(view.t, &self.sample);
+            self.pending_valid = false;
+        } else {
+            std::mem::swap(&mut self.sample, &mut self.pending);
+            self.pending_t = view.t;
+            self.pending_valid = true;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<(), RecordError> {
+        if self.pending_valid {
+            self.reducer.push(self.pending_t, &self.pending);
+        }
+        let Some(t0) = self.t_first else {
+            return Err(RecordError::Other(format!(
+                "{}: nothing to plot: no step was recorded",
+                self.target
+            )));
+        };
+        let t1 = self.t_last.max(self.info.duration);
+        self.failures.close(t1);
+        let figure = Figure {
+            info: &self.info,
+            every: self.decimation.every(),
+            reducer: &self.reducer,
+            windows: &self.failures.windows,
+            t0,
+            t1,
+        };
+        let svg = figure
+            .render()
+            .map_err(|m| RecordError::Other(format!("{}: {m}", self.target)))?;
+        self.file.write(svg.as_bytes())?;
+        self.file.commit()
+    }
+}
+
+/// Fails on the first non-finite plotted value.
+fn check_finite(view: &StepView<'_>, info: &RunInfo) -> Result<(), String> {
+    if !view.t.is_finite() {
+        return Err(non_finite("field `t`", view.t, view));
+    }
+    let named = |field: &str, values: &[f64], names: &dyn Fn(usize) -> String| match values
+        .iter()
+        .position(|v| !v.is_finite())
+    {
+        None => Ok(()),
+        Some(i) => Err(non_finite(
+            &format!("field `{field}[{i}]` ({})", names(i)),
+            values[i],
+            view,
+        )),
+    };
+    let output = |i: usize| info.output_names[i].clone();
+    named("output", view.output, &output)?;
+    named("reference", view.reference, &output)?;
+    if !view.error_norm.is_finite() {
+        return Err(non_finite("field `error_norm`", view.error_norm, view));
+    }
+    named("applied", view.applied, &|j| format!("u{}", j + 1))?;
+    for (p, pv) in info.patterns.iter().zip(view.patterns) {
+        named(&format!("patterns.{}.chi", p.name), pv.chi, &|r| {
+            format!("u{}", p.healthy[r] + 1)
+        })?;
+        let mean = chi_mean(pv.chi);
+        if !mean.is_finite() {
+            return Err(non_finite(
+                &format!("the mean χ of pattern `{}`", p.name),
+                mean,
+                view,
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A kept sample of one series: its index in the recorded sequence, time and value.
+#[derive(Debug, Clone, Copy, Default)]
+struct Kept {
+    index: u64,
+    t: f64,
+    v: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct M4 {
+    first: Kept,
+    last: Kept,
+    min: Kept,
+    max: Kept,
+}
+
+/// Min/max-preserving bucketing of all series at once (they share the sample times).
+struct Reducer {
+    t_end: f64,
+    series: usize,
+    count: u64,
+    used: Vec<bool>,
+    /// bucket-major: bucket b, series s at b · series + s
+    cells: Vec<M4>,
+}
+
+impl Reducer {
+    fn new(t_end: f64, series: usize) -> Self {
+        Reducer {
+            t_end,
+            series,
+            count: 0,
+            used: vec![false; BUCKETS],
+            cells: vec![M4::default(); BUCKETS * series],
+        }
+    }
+
+    fn bucket(&self, t: f64) -> usize {
+        // `as` saturates: negative times go to the first bucket, late ones to the last
+        ((t / self.t_end * BUCKETS as f64).floor() as usize).min(BUCKETS - 1)
+    }
+
+    fn push(&mut self, t: f64, values: &[f64]) {
+        debug_assert_eq!(values.len(), self.series);
+        let b = self.bucket(t);
+        let index = self.count;
+        self.count += 1;
+        let cells = &mut self.cells[b * self.series..(b + 1) * self.series];
+        let fresh = !self.used[b];
+        self.used[b] = true;
+        for (c, &v) in cells.iter_mut().zip(values) {
+            let k = Kept { index, t, v };
+            if fresh {
+                *c = M4 {
+                    first: k,
+                    last: k,
+                    min: k,
+                    max: k,
+                };
+            } else {
+                c.last = k;
+                if v < c.min.v {
+                    c.min = k;
+                }
+                if v > c.max.v {
+                    c.max = k;
+                }
+            }
+        }
+    }
+
+    /// The kept (t, value) points of series `s`, in recording order.
+    fn points(&self, s: usize) -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        for b in (0..BUCKETS).filter(|&b| self.used[b]) {
+            let c = self.cells[b * self.series + s];
+            let mut four = [c.first, c.min, c.max, c.last];
+            four.sort_by_key(|k| k.index);
+            let mut last = None;
+            for k in four {
+                if last != Some(k.index) {
+                    out.push((k.t, k.v));
+                    last = Some(k.index);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A time window with a constant, non-empty set of failed actuators.
+#[derive(Debug, Clone, PartialEq)]
+struct Window {
+    start: f64,
+    end: f64,
+    /// 0-based
+    actuators: Vec<usize>,
+}
+
+struct Failures {
+    current: Vec<bool>,
+    open: Option<(f64, Vec<usize>)>,
+    windows: Vec<Window>,
+}
+
+impl Failures {
+    fn new(m: usize) -> Self {
+        Failures {
+            current: vec![false; m],
+            open: None,
+            windows: Vec::new(),
+        }
+    }
+
+    fn observe(&mut self, t: f64, failed: &[bool]) {
+        if failed == self.current.as_slice() {
+            return;
+        }
+        self.close(t);
+        let actuators: Vec<usize> = (0..failed.len()).filter(|&j| failed[j]).collect();
+        if !actuators.is_empty() {
+            self.open = Some((t, actuators));
+        }
+        self.current.clear();
+        self.current.extend_from_slice(failed);
+    }
+
+    fn close(&mut self, t: f64) {
+        if let Some((start, actuators)) = self.open.take() {
+            self.windows.push(Window {
+                start,
+                end: t,
+                actuators,
+            });
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// drawing
+
+const WIDTH: f64 = 1000.0;
+const LEFT: f64 = 80.0;
+const RIGHT: f64 = 175.0;
+const PLOT_W: f64 = WIDTH - LEFT - RIGHT;
+const TOP: f64 = 64.0;
+const PANEL_H: f64 = 150.0;
+const GAP: f64 = 18.0;
+const BOTTOM: f64 = 50.0;
+
+const PALETTE: [&str; 10] = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf",
+];
+const REFERENCE: &str = "#222222";
+const REFERENCE_DASH: &str = "6 4";
+/// line styles of the curves of one panel, in turn
+const STYLES: [Option<&str>; 4] = [None, Some("7 4"), Some("9 3 2 3"), Some("2 3")];
+
+fn dash_attr(dash: Option<&str>) -> String {
+    dash.map(|d| format!(" stroke-dasharray=\"{d}\""))
+        .unwrap_or_default()
+}
+const FAILURE_FILL: &str = "#fbdcd8";
+const FAILURE_TEXT: &str = "#a93226";
+const GRID: &str = "#e4e4e4";
+const FRAME: &str = "#333333";
+
+/// The time → x mapping of every panel.
+#[derive(Debug, Clone, Copy)]
+struct TimeAxis {
+    t0: f64,
+    t1: f64,
+}
+
+impl TimeAxis {
+    fn new(t0: f64, t1: f64) -> Self {
+        if t1 > t0 {
+            TimeAxis { t0, t1 }
+        } else {
+            TimeAxis { t0, t1: t0 + 1.0 }
+        }
+    }
+
+    fn x(&self, t: f64) -> f64 {
+        LEFT + (t - self.t0) / (self.t1 - self.t0) * PLOT_W
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Scale {
+    Linear {
+        lo: f64,
+        hi: f64,
+    },
+    /// decades lo..hi of log₁₀
+    Log {
+        lo: i32,
+        hi: i32,
+    },
+}
+
+impl Scale {
+    /// A linear scale over the data, padded by 4 % on each side.
+    fn linear(lo: f64, hi: f64) -> Self {
+        let (lo, hi) = if hi - lo > 1e-12 * lo.abs().max(hi.abs()).max(1e-300) {
+            (lo, hi)
+        } else {
+            let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+            (lo - d, hi + d)
+        };
+        let pad = 0.04 * (hi - lo);
+        Scale::Linear {
+            lo: lo - pad,
+            hi: hi + pad,
+        }
+    }
+
+    /// A log scale over whole decades covering the data (clamped at [`ERROR_FLOOR`]).
+    fn log(lo: f64, hi: f64) -> Self {
+        // a tolerance, so that an exact power of ten is its own decade bound
+        let lo = (lo.max(ERROR_FLOOR).log10() + 1e-9).floor() as i32;
+        let hi = (hi.max(ERROR_FLOOR).log10() - 1e-9).ceil() as i32;
+        Scale::Log {
+            lo,
+            hi: hi.max(lo + 1),
+        }
+    }
+
+    /// Fraction of the panel height from the bottom.
+    fn frac(&self, v: f64) -> f64 {
+        match *self {
+            Scale::Linear { lo, hi } => (v - lo) / (hi - lo),
+            Scale::Log { lo, hi } => (v.max(ERROR_FLOOR).log10() - lo as f64) / (hi - lo) as f64,
+        }
+    }
+
+    /// (value, label markup) of the ticks.
+    fn ticks(&self) -> Vec<(f64, String)> {
+        match *self {
+            Scale::Linear { lo, hi } => linear_ticks(lo, hi, 5),
+            Scale::Log { lo, hi } => {
+                let step = ((hi - lo) as f64 / 5.0).ceil().max(1.0) as i32;
+                (lo..=hi)
+                    .filter(|k| k.rem_euclid(step) == 0)
+                    .map(|k| {
+                        let exp = if k < 0 {
+                            format!("\u{2212}{}", -k)
+                        } else {
+                            k.to_string()
+                        };
+                        (
+                            10f64.powi(k),
+                            format!("10<tspan dy=\"-5\" font-size=\"8\">{exp}</tspan>"),
+                        )
+                    })
+                    .collect()
+            }
+        }
+    }
+}
+
+/// A 1, 2 or 5 × 10ᵏ step giving about `target` intervals over `range` (between about
+/// 0.7 and 1.5 times as many).
+fn nice_step(range: f64, target: usize) -> f64 {
+    let raw = range / target as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let f = raw / mag;
+    // the nearest of 1, 2, 5, 10 (on a log scale, roughly)
+    let m = if f < 1.5 {
+        1.0
+    } else if f < 3.0 {
+        2.0
+    } else if f < 7.0 {
+        5.0
+    } else {
+        10.0
+    };
+    m * mag
+}
+
+/// Ticks at the multiples of a nice step inside [lo, hi], with labels.
+fn linear_ticks(lo: f64, hi: f64, target: usize) -> Vec<(f64, String)> {
+    let step = nice_step(hi - lo, target);
+    if !(step.is_finite() && step > 0.0) {
+        return Vec::new();
+    }
+    let first = (lo / step - 1e-9).ceil() as i64;
+    let last = (hi / step + 1e-9).floor() as i64;
+    // decimals for a step of m·10^e
+    let e = (step.log10() + 1e-9).floor() as i32;
+    (first..=last)
+        .take(100)
+        .map(|k| {
+            let v = k as f64 * step;
+            (v, tick_label(k, step, e))
+        })
+        .collect()
+}
+
+/// The label of tick k·step, step = m·10^e.
+fn tick_label(k: i64, step: f64, e: i32) -> String {
+    if k == 0 {
+        return "0".to_string();
+    }
+    let v = k as f64 * step;
+    let text = if (-4..=5).contains(&e) {
+        format!("{:.*}", (-e).max(0) as usize, v)
+    } else {
+        // k·m in units of 10^e, normalised to a mantissa without trailing zeros
+        let mut mant = (v / 10f64.powi(e)).round() as i64;
+        let mut exp = e;
+        while mant % 10 == 0 {
+            mant /= 10;
+            exp += 1;
+        }
+        format!("{mant}e{exp}")
+    };
+    text.replace('-', "\u{2212}")
+}
+
+/// Escapes text for XML content and attribute values.
+fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            // characters XML 1.0 cannot hold
+            c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => out.push(' '),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A coordinate with at most `decimals` decimals, trailing zeros trimmed.
+fn coord(out: &mut String, v: f64, decimals: usize) {
+    let start = out.len();
+    let _ = write!(out, "{v:.decimals$}");
+    if out[start..].contains('.') {
+        let trimmed = out[start..]
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .len();
+        out.truncate(start + trimmed);
+    }
+    if &out[start..] == "-0" {
+        out.truncate(start);
+        out.push('0');
+    }
+}
+
+struct Line {
+    label: String,
+    color: &'static str,
+    /// `stroke-dasharray`, None for solid
+    dash: Option<&'static str>,
+    series: usize,
+}
+
+struct Panel {
+    ylabel: String,
+    scale: Scale,
+    lines: Vec<Line>,
+}
+
+struct Figure<'a> {
+    info: &'a RunInfo,
+    every: u64,
+    reducer: &'a Reducer,
+    windows: &'a [Window],
+    t0: f64,
+    t1: f64,
+}
+
+impl Figure<'_> {
+    fn panels(&self, points: &[Vec<(f64, f64)>]) -> Vec<Panel> {
+        let l = Layout::of(self.info);
+        let range = |series: &[usize]| {
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            for &s in series {
+                for &(_, v) in &points[s] {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            if lo > hi {
+                (0.0, 1.0)
+            } else {
+                (lo, hi)
+            }
+        };
+        let mut panels = Vec::new();
+        for (i, name) in self.info.output_names.iter().enumerate() {
+            let (lo, hi) = range(&[l.output(i), l.reference(i)]);
+            panels.push(Panel {
+                ylabel: name.clone(),
+                scale: Scale::linear(lo, hi),
+                lines: vec![
+                    Line {
+                        label: name.clone(),
+                        color: PALETTE[i % PALETTE.len()],
+                        dash: None,
+                        series: l.output(i),
+                    },
+                    Line {
+                        label: format!("{name} reference"),
+                        color: REFERENCE,
+                        dash: Some(REFERENCE_DASH),
+                        series: l.reference(i),
+                    },
+                ],
+            });
+        }
+        let (lo, hi) = range(&[l.error_norm()]);
+        panels.push(Panel {
+            ylabel: "\u{2016}y \u{2212} y_r\u{2016}\u{2082}".to_string(),
+            scale: Scale::log(lo, hi),
+            lines: vec![Line {
+                label: "error norm".to_string(),
+                color: PALETTE[0],
+                dash: None,
+                series: l.error_norm(),
+            }],
+        });
+        let applied: Vec<usize> = (0..l.m).map(|j| l.applied(j)).collect();
+        let (lo, hi) = range(&applied);
+        panels.push(Panel {
+            ylabel: "applied effort".to_string(),
+            scale: Scale::linear(lo, hi),
+            lines: (0..l.m)
+                .map(|j| Line {
+                    label: format!("u{}", j + 1),
+                    color: PALETTE[j % PALETTE.len()],
+                    dash: STYLES[j % STYLES.len()],
+                    series: l.applied(j),
+                })
+                .collect(),
+        });
+        let chi: Vec<usize> = (0..l.patterns).map(|p| l.chi(p)).collect();
+        let (lo, hi) = range(&chi);
+        panels.push(Panel {
+            ylabel: "mean \u{3c7}".to_string(),
+            scale: Scale::linear(lo.min(0.0), hi.max(1.0)),
+            lines: self
+                .info
+                .patterns
+                .iter()
+                .enumerate()
+                .map(|(p, pat)| Line {
+                    label: format!("pattern {}", pat.name),
+                    color: PALETTE[p % PALETTE.len()],
+                    dash: STYLES[p % STYLES.len()],
+                    series: l.chi(p),
+                })
+                .collect(),
+        });
+        panels
+    }
+
+    fn render(&self) -> Result<String, String> {
+        let l = Layout::of(self.info);
+        let points: Vec<Vec<(f64, f64)>> = (0..l.len()).map(|s| self.reducer.points(s)).collect();
+        let panels = self.panels(&points);
+        let axis = TimeAxis::new(self.t0, self.t1);
+        let count = panels.len() as f64;
+        let height = TOP + count * PANEL_H + (count - 1.0) * GAP + BOTTOM;
+        let panel_top = |k: usize| TOP + k as f64 * (PANEL_H + GAP);
+        let t_ticks = linear_ticks(axis.t0, axis.t1, 10);
+
+        let mut o = String::with_capacity(64 * 1024);
+        let _ = writeln!(o, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+        let _ = writeln!(
+            o,
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"{WIDTH}\" \
+             height=\"{height}\" viewBox=\"0 0 {WIDTH} {height}\" font-family=\"sans-serif\" \
+             font-size=\"11\">"
+        );
+        let info = self.info;
+        let _ = writeln!(
+            o,
+            "<title>{} \u{2014} {} allocation</title>",
+            esc(&info.scenario),
+            esc(&info.allocation)
+        );
+        let _ = writeln!(
+            o,
+            "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"white\"/>"
+        );
+        let _ = writeln!(
+            o,
+            "<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-size=\"16\" \
+             font-weight=\"bold\">{} \u{2014} {} allocation</text>",
+            WIDTH / 2.0,
+            esc(&info.scenario),
+            esc(&info.allocation)
+        );
+        let _ = writeln!(
+            o,
+            "<text x=\"{}\" y=\"42\" text-anchor=\"middle\" fill=\"#555555\">{} \u{b7} {} \
+             controller \u{b7} T_s = {} s, plotted every {} step{} (at most {} points per \
+             curve) \u{b7} shaded: actuator failures</text>",
+            WIDTH / 2.0,
+            esc(&info.system),
+            esc(&info.family),
+            info.sample_period,
+            self.every,
+            if self.every == 1 { "" } else { "s" },
+            MAX_POINTS
+        );
+        // failure labels, above the first panel
+        for w in self.windows {
+            let names: Vec<String> = w.actuators.iter().map(|j| format!("u{}", j + 1)).collect();
+            o.push_str("<text class=\"failure-label\" x=\"");
+            coord(&mut o, axis.x(w.start) + 2.0, 2);
+            let _ = writeln!(
+                o,
+                "\" y=\"{}\" font-size=\"11\" fill=\"{FAILURE_TEXT}\">{} failed</text>",
+                TOP - 6.0,
+                esc(&names.join(", "))
+            );
+        }
+
+        for (k, panel) in panels.iter().enumerate() {
+            let top = panel_top(k);
+            let bottom = top + PANEL_H;
+            let y_of = |v: f64| top + (1.0 - panel.scale.frac(v)) * PANEL_H;
+            let _ = writeln!(o, "<g class=\"panel\">");
+            // failure shading, behind everything
+            for w in self.windows {
+                let (x0, x1) = (axis.x(w.start), axis.x(w.end));
+                o.push_str("<rect class=\"failure\" x=\"");
+                coord(&mut o, x0, 2);
+                let _ = write!(o, "\" y=\"{top}\" width=\"");
+                coord(&mut o, x1 - x0, 2);
+                let _ = writeln!(o, "\" height=\"{PANEL_H}\" fill=\"{FAILURE_FILL}\"/>");
+            }
+            // grid
+            let y_ticks = panel.scale.ticks();
+            for (v, _) in &y_ticks {
+                let y = y_of(*v);
+                o.push_str("<line x1=\"");
+                let _ = write!(o, "{LEFT}\" x2=\"{}\" y1=\"", LEFT + PLOT_W);
+                coord(&mut o, y, 2);
+                o.push_str("\" y2=\"");
+                coord(&mut o, y, 2);
+                let _ = writeln!(o, "\" stroke=\"{GRID}\"/>");
+            }
+            for (t, _) in &t_ticks {
+                let x = axis.x(*t);
+                o.push_str("<line x1=\"");
+                coord(&mut o, x, 2);
+                o.push_str("\" x2=\"");
+                coord(&mut o, x, 2);
+                let _ = writeln!(o, "\" y1=\"{top}\" y2=\"{bottom}\" stroke=\"{GRID}\"/>");
+            }
+            // curves
+            for line in &panel.lines {
+                let _ = write!(
+                    o,
+                    "<polyline class=\"series\" data-series=\"{}\" fill=\"none\" \
+                     stroke=\"{}\" stroke-width=\"1.3\" stroke-linejoin=\"round\"{} points=\"",
+                    esc(&line.label),
+                    line.color,
+                    dash_attr(line.dash)
+                );
+                let mut previous = String::new();
+                let mut point = String::new();
+                let mut first = true;
+                for &(t, v) in &points[line.series] {
+                    let (x, y) = (axis.x(t), y_of(v));
+                    if !(x.is_finite() && y.is_finite()) {
+                        return Err(format!(
+                            "cannot plot `{}` at t = {t} s: value {v} is out of range",
+                            line.label
+                        ));
+                    }
+                    point.clear();
+                    coord(&mut point, x, 1);
+                    point.push(',');
+                    coord(&mut point, y, 1);
+                    if point != previous {
+                        if !first {
+                            o.push(' ');
+                        }
+                        o.push_str(&point);
+                        first = false;
+                        std::mem::swap(&mut point, &mut previous);
+                    }
+                }
+                o.push_str("\"/>\n");
+            }
+            // frame, ticks and labels
+            let _ = writeln!(
+                o,
+                "<rect class=\"frame\" x=\"{LEFT}\" y=\"{top}\" width=\"{PLOT_W}\" \
+                 height=\"{PANEL_H}\" fill=\"none\" stroke=\"{FRAME}\"/>"
+            );
+            for (v, label) in &y_ticks {
+                let y = y_of(*v);
+                let _ = write!(o, "<line x1=\"{}\" x2=\"{LEFT}\" y1=\"", LEFT - 4.0);
+                coord(&mut o, y, 2);
+                o.push_str("\" y2=\"");
+                coord(&mut o, y, 2);
+                let _ = write!(
+                    o,
+                    "\" stroke=\"{FRAME}\"/>\n<text x=\"{}\" y=\"",
+                    LEFT - 7.0
+                );
+                coord(&mut o, y + 4.0, 2);
+                let _ = writeln!(o, "\" text-anchor=\"end\">{label}</text>");
+            }
+            let last_panel = k + 1 == panels.len();
+            for (t, label) in &t_ticks {
+                let x = axis.x(*t);
+                o.push_str("<line x1=\"");
+                coord(&mut o, x, 2);
+                o.push_str("\" x2=\"");
+                coord(&mut o, x, 2);
+                let _ = writeln!(
+                    o,
+                    "\" y1=\"{bottom}\" y2=\"{}\" stroke=\"{FRAME}\"/>",
+                    bottom + 4.0
+                );
+                if last_panel {
+                    o.push_str("<text x=\"");
+                    coord(&mut o, x, 2);
+                    let _ = writeln!(
+                        o,
+                        "\" y=\"{}\" text-anchor=\"middle\">{label}</text>",
+                        bottom + 17.0
+                    );
+                }
+            }
+            let _ = writeln!(
+                o,
+                "<text transform=\"translate(22,{}) rotate(-90)\" text-anchor=\"middle\" \
+                 font-size=\"12\">{}</text>",
+                top + PANEL_H / 2.0,
+                esc(&panel.ylabel)
+            );
+            // legend, right of the frame
+            let lx = LEFT + PLOT_W + 14.0;
+            for (r, line) in panel.lines.iter().enumerate() {
+                let y = top + 12.0 + 16.0 * r as f64;
+                let _ = writeln!(
+                    o,
+                    "<line x1=\"{lx}\" x2=\"{}\" y1=\"{y}\" y2=\"{y}\" stroke=\"{}\" \
+                     stroke-width=\"2\"{}/>\n<text x=\"{}\" y=\"{}\">{}</text>",
+                    lx + 24.0,
+                    line.color,
+                    dash_attr(line.dash),
+                    lx + 30.0,
+                    y + 4.0,
+                    esc(&line.label)
+                );
+            }
+            let _ = writeln!(o, "</g>");
+        }
+        let _ = writeln!(
+            o,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" font-size=\"12\">time (s)</text>",
+            LEFT + PLOT_W / 2.0,
+            height - 12.0
+        );
+        o.push_str("</svg>\n");
+        Ok(o)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::csv::tests::{info, Fake, TestDir, FAIL_END, FAIL_START, TS};
+    use std::collections::HashMap;
+    use std::fs;
+
+    /// An element of the checked document: name, attributes and all the text inside it.
+    #[derive(Debug)]
+    struct Element {
+        name: String,
+        attrs: HashMap<String, String>,
+        text: String,
+    }
+
+    fn decode(s: &str, at: usize) -> Result<String, String> {
+        let mut out = String::new();
+        let mut rest = s;
+        while let Some(i) = rest.find('&') {
+            out.push_str(&rest[..i]);
+            let end = rest[i..]
+                .find(';')
+                .ok_or(format!("unterminated entity at {at}"))?;
+            let ent = &rest[i + 1..i + end];
+            let c = match ent {
+                "amp" => '&',
+                "lt" => '<',
+                "gt" => '>',
+                "quot" => '"',
+                "apos" => '\'',
+                _ => {
+                    let code = if let Some(h) = ent.strip_prefix("#x") {
+                        u32::from_str_radix(h, 16).ok()
+                    } else if let Some(d) = ent.strip_prefix('#') {
+                        d.parse().ok()
+                    } else {
+                        None
+                    };
+                    code.and_then(char::from_u32)
+                        .ok_or(format!("bad entity `&{ent};` at {at}"))?
+                }
+            };
+            out.push(c);
+            rest = &rest[i + end + 1..];
+        }
+        out.push_str(rest);
+        Ok(out)
+    }
+
+    fn is_name(s: &str) -> bool {
+        let mut chars = s.chars();
+        matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_')
+            && chars.all(|c| c.is_ascii_alphanumeric() || "_-.:".contains(c))
+    }
+
+    /// A small XML well-formedness checker: one root, balanced tags, well-formed attributes
+    /// (quoted, unique, no `<`), valid entities, no raw `<` in text. Returns the elements in
+    /// document order.
+    fn parse_xml(doc: &str) -> Result<Vec<Element>, String> {
+        let mut s = doc;
+        if let Some(rest) = s.strip_prefix("<?xml") {
+            let end = rest.find("?>").ok_or("unterminated XML declaration")?;
+            s = &rest[end + 2..];
+        }
+        let mut elements: Vec<Element> = Vec::new();
+        let mut stack: Vec<usize> = Vec::new();
+        let mut roots = 0;
+        let mut pos = 0;
+        while pos < s.len() {
+            let rest = &s[pos..];
+            if let Some(c) = rest.strip_prefix("<!--") {
+                let end = c.find("-->").ok_or("unterminated comment")?;
+                pos += 4 + end + 3;
+            } else if let Some(c) = rest.strip_prefix("</") {
+                let end = c.find('>').ok_or("unterminated end tag")?;
+                let name = c[..end].trim_end();
+                let open = stack
+                    .pop()
+                    .ok_or(format!("`</{name}>` without a start tag"))?;
+                if elements[open].name != name {
+                    return Err(format!(
+                        "`</{name}>` closes `<{}>` at {pos}",
+                        elements[open].name
+                    ));
+                }
+                pos += 2 + end + 1;
+            } else if let Some(c) = rest.strip_prefix('<') {
+                let end = c.find('>').ok_or("unterminated start tag")?;
+                let mut body = &c[..end];
+                let self_closing = body.ends_with('/');
+                if self_closing {
+                    body = &body[..body.len() - 1];
+                }
+                let name_end = body
+                    .find(|ch: char| ch.is_whitespace())
+                    .unwrap_or(body.len());
+                let name = &body[..name_end];
+                if !is_name(name) {
+                    return Err(format!("bad element name `{name}` at {pos}"));
+                }
+                let mut attrs = HashMap::new();
+                let mut a = body[name_end..].trim_start();
+                while !a.is_empty() {
+                    let eq = a
+                        .find('=')
+                        .ok_or(format!("attribute without value at {pos}"))?;
+                    let key = a[..eq].trim();
+                    if !is_name(key) {
+                        return Err(format!("bad attribute name `{key}` at {pos}"));
+                    }
+                    let v = a[eq + 1..].trim_start();
+                    let quote = v
+                        .chars()
+                        .next()
+                        .filter(|q| *q == '"' || *q == '\'')
+                        .ok_or(format!("unquoted attribute `{key}` at {pos}"))?;
+                    let close = v[1..]
+                        .find(quote)
+                        .ok_or(format!("unterminated attribute `{key}` at {pos}"))?;
+                    let raw = &v[1..1 + close];
+                    if raw.contains('<') {
+                        return Err(format!("`<` in attribute `{key}` at {pos}"));
+                    }
+                    if attrs.insert(key.to_string(), decode(raw, pos)?).is_some() {
+                        return Err(format!("duplicate attribute `{key}` at {pos}"));
+                    }
+                    let after = &v[1 + close + 1..];
+                    if !(after.is_empty() || after.starts_with(char::is_whitespace)) {
+                        return Err(format!("no space after attribute `{key}` at {pos}"));
+                    }
+                    a = after.trim_start();
+                }
+                if stack.is_empty() {
+                    roots += 1;
+                }
+                elements.push(Element {
+                    name: name.to_string(),
+                    attrs,
+                    text: String::new(),
+                });
+                if !self_closing {
+                    stack.push(elements.len() - 1);
+                }
+                pos += 1 + end + 1;
+            } else {
+                let end = rest.find('<').unwrap_or(rest.len());
+                let raw = &rest[..end];
+                if stack.is_empty() {
+                    if !raw.trim().is_empty() {
+                        return Err(format!("text outside the root at {pos}"));
+                    }
+                } else {
+                    let text = decode(raw, pos)?;
+                    for &e in &stack {
+                        elements[e].text.push_str(&text);
+                    }
+                }
+                pos += end;
+            }
+        }
+        if let Some(&open) = stack.last() {
+            return Err(format!("`<{}>` is never closed", elements[open].name));
+        }
+        if roots != 1 {
+            return Err(format!("{roots} root elements"));
+        }
+        Ok(elements)
+    }
+
+    /// Checks the document and that no number in it is non-finite.
+    fn check(doc: &str) -> Vec<Element> {
+        assert!(!doc.contains("NaN"), "NaN in the SVG");
+        assert!(!doc.contains("inf"), "inf in the SVG");
+        for banned in [
+            "<script",
+            "<style",
+            "@import",
+            "href",
+            "<image",
+            "<foreignObject",
+        ] {
+            assert!(!doc.contains(banned), "`{banned}` in the SVG");
+        }
+        let elements = parse_xml(doc).unwrap_or_else(|e| panic!("malformed SVG: {e}"));
+        assert_eq!(elements[0].name, "svg");
+        elements
+    }
+
+    #[test]
+    fn the_checker_rejects_malformed_xml() {
+        for bad in [
+            "<svg><g></svg>",
+            "<svg></g>",
+            "<svg><text>a < b</text></svg>",
+            "<svg><text>a &b</text></svg>",
+            "<svg x=1/>",
+            "<svg x=\"1\"x=\"2\"/>",
+            "<svg x=\"1\" x=\"2\"/>",
+            "<svg/><svg/>",
+            "<svg>",
+            "<svg a=\"<\"/>",
+        ] {
+            assert!(parse_xml(bad).is_err(), "accepted {bad}");
+        }
+        let ok = parse_xml(
+            "<?xml version=\"1.0\"?>\n<svg a='1'><text>x &amp; y<tspan>z</tspan></text></svg>\n",
+        )
+        .unwrap();
+        assert_eq!(ok[1].text, "x & yz");
+    }
+
+    fn points_of(e: &Element) -> Vec<(f64, f64)> {
+        e.attrs["points"]
+            .split_whitespace()
+            .map(|p| {
+                let (x, y) = p.split_once(',').expect("x,y");
+                let (x, y): (f64, f64) = (x.parse().unwrap(), y.parse().unwrap());
+                assert!(x.is_finite() && y.is_finite());
+                (x, y)
+            })
+            .collect()
+    }
+
+    fn num(e: &Element, attr: &str) -> f64 {
+        e.attrs[attr].parse().unwrap()
+    }
+
+    /// Records steps 0..=last, with `tweak` applied to each step's data, and returns the SVG.
+    fn record(
+        info: &RunInfo,
+        dir: &TestDir,
+        record_period: f64,
+        last: u64,
+        tweak: impl Fn(&mut Fake),
+    ) -> String {
+        let path = dir.0.join("plot.svg");
+        let mut rec = SvgPlotRecorder::new(&path, record_period);
+        rec.begin(info).unwrap();
+        for k in 0..=last {
+            let mut f = Fake::new(k, info);
+            tweak(&mut f);
+            f.with_view(|v| rec.step(v)).unwrap();
+        }
+        assert_eq!(dir.entries().len(), 1, "the temporary file");
+        assert!(!path.exists());
+        rec.finish().unwrap();
+        assert_eq!(dir.entries(), vec!["plot.svg".to_string()]);
+        fs::read_to_string(&path).unwrap()
+    }
+
+    fn frames(elements: &[Element]) -> Vec<&Element> {
+        elements
+            .iter()
+            .filter(|e| {
+                e.name == "rect" && e.attrs.get("class").map(String::as_str) == Some("frame")
+            })
+            .collect()
+    }
+
+    fn series<'a>(elements: &'a [Element], name: &str) -> &'a Element {
+        let mut found = elements.iter().filter(|e| {
+            e.name == "polyline" && e.attrs.get("data-series").map(String::as_str) == Some(name)
+        });
+        let e = found.next().unwrap_or_else(|| panic!("no series `{name}`"));
+        assert!(found.next().is_none(), "two series `{name}`");
+        e
+    }
+
+    #[test]
+    fn output_is_well_formed_with_one_polyline_per_series() {
+        let dir = TestDir::new("svg", "well_formed");
+        let doc = record(&info(), &dir, 0.03, 100, |_| {});
+        let elements = check(&doc);
+        let polylines: Vec<&Element> = elements.iter().filter(|e| e.name == "polyline").collect();
+        // 2 × (output, reference) + error norm + 3 actuators + 2 patterns
+        assert_eq!(polylines.len(), 10);
+        let names: Vec<&str> = polylines
+            .iter()
+            .map(|e| e.attrs["data-series"].as_str())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "h",
+                "h reference",
+                "theta",
+                "theta reference",
+                "error norm",
+                "u1",
+                "u2",
+                "u3",
+                "pattern nominal",
+                "pattern a3_failed"
+            ]
+        );
+        // 35 decimated samples (incl. the final step), all kept
+        for p in &polylines {
+            let n = points_of(p).len();
+            assert!(n <= 35, "{n}");
+        }
+        assert_eq!(points_of(series(&elements, "h")).len(), 35);
+        assert!(elements.iter().all(|e| [
+            "svg", "title", "rect", "line", "polyline", "text", "tspan", "g"
+        ]
+        .contains(&e.name.as_str())));
+        // 5 panels, each with a frame of the same x extent
+        let frames = frames(&elements);
+        assert_eq!(frames.len(), 5);
+        assert!(frames
+            .iter()
+            .all(|f| num(f, "x") == LEFT && num(f, "width") == PLOT_W));
+        // title, labels, legend
+        let texts: Vec<&str> = elements
+            .iter()
+            .filter(|e| e.name == "text")
+            .map(|e| e.text.as_str())
+            .collect();
+        assert!(texts.contains(&"demo \u{2014} qp allocation"), "{texts:?}");
+        assert!(texts.contains(&"time (s)"));
+        assert!(texts.contains(&"mean \u{3c7}"));
+        for legend in ["h reference", "u3", "pattern a3_failed", "error norm"] {
+            assert!(texts.contains(&legend), "legend `{legend}`");
+        }
+        // readable time ticks: 0, 0.1, …, 1
+        for tick in ["0", "0.1", "0.5", "1.0"] {
+            assert!(texts.contains(&tick), "tick {tick} in {texts:?}");
+        }
+        // the reference is dashed, the output is not
+        let h = series(&elements, "h");
+        assert!(!h.attrs.contains_key("stroke-dasharray"));
+        assert!(series(&elements, "h reference")
+            .attrs
+            .contains_key("stroke-dasharray"));
+    }
+
+    #[test]
+    fn failure_window_is_shaded_behind_every_panel() {
+        let dir = TestDir::new("svg", "failure_window");
+        let info = info();
+        let doc = record(&info, &dir, 0.03, 100, |_| {});
+        let elements = check(&doc);
+        let frames = frames(&elements);
+        let failures: Vec<&Element> = elements
+            .iter()
+            .filter(|e| {
+                e.name == "rect" && e.attrs.get("class").map(String::as_str) == Some("failure")
+            })
+            .collect();
+        assert_eq!(failures.len(), frames.len(), "one per panel");
+        let (t0, t1) = (0.0, 100.0 * TS);
+        let (start, end) = (FAIL_START as f64 * TS, FAIL_END as f64 * TS);
+        for (rect, frame) in failures.iter().zip(&frames) {
+            let (fx, fw) = (num(frame, "x"), num(frame, "width"));
+            let x_of = |t: f64| fx + (t - t0) / (t1 - t0) * fw;
+            assert!(
+                (num(rect, "x") - x_of(start)).abs() < 0.01,
+                "{:?}",
+                rect.attrs
+            );
+            let right = num(rect, "x") + num(rect, "width");
+            assert!((right - x_of(end)).abs() < 0.02, "{:?}", rect.attrs);
+            assert_eq!(num(rect, "y"), num(frame, "y"));
+            assert_eq!(num(rect, "height"), num(frame, "height"));
+        }
+        // the shading comes before the curves of its panel
+        let first_rect = doc.find("class=\"failure\"").unwrap();
+        let first_line = doc.find("<polyline").unwrap();
+        assert!(first_rect < first_line);
+        let labels: Vec<&Element> = elements
+            .iter()
+            .filter(|e| e.attrs.get("class").map(String::as_str) == Some("failure-label"))
+            .collect();
+        assert_eq!(labels.len(), 1);
+        assert_eq!(labels[0].text, "u3 failed");
+
+        // the window matches the mapping of the module too
+        let axis = TimeAxis::new(t0, t1);
+        assert!((num(failures[0], "x") - axis.x(start)).abs() < 0.01);
+    }
+
+    #[test]
+    fn failure_to_the_end_is_shaded_to_the_axis_end() {
+        let dir = TestDir::new("svg", "failure_to_end");
+        // the last step is at 0.99 s, the run's duration is 1 s: the axis ends at 1 s
+        let doc = record(&info(), &dir, 0.0, 99, |f| f.failed[0] = f.step >= 80);
+        let elements = check(&doc);
+        let frame = frames(&elements)[0];
+        let right = num(frame, "x") + num(frame, "width");
+        let failures: Vec<&Element> = elements
+            .iter()
+            .filter(|e| e.attrs.get("class").map(String::as_str) == Some("failure"))
+            .collect();
+        assert_eq!(failures.len(), 2 * 5);
+        let x_of = |t: f64| num(frame, "x") + t * num(frame, "width");
+        let (a, b) = (failures[0], failures[1]);
+        assert!((num(a, "x") - x_of(0.4)).abs() < 0.01);
+        assert!((num(b, "x") - x_of(0.8)).abs() < 0.01);
+        assert!((num(b, "x") + num(b, "width") - right).abs() < 0.02);
+        let labels: Vec<&str> = elements
+            .iter()
+            .filter(|e| e.attrs.get("class").map(String::as_str) == Some("failure-label"))
+            .map(|e| e.text.as_str())
+            .collect();
+        assert_eq!(labels, ["u3 failed", "u1 failed"]);
+    }
+
+    #[test]
+    fn failure_windows_follow_the_failed_set() {
+        let mut f = Failures::new(3);
+        let steps: [(f64, [bool; 3]); 6] = [
+            (0.0, [false; 3]),
+            (1.0, [true, false, false]),
+            (2.0, [true, false, true]),
+            (3.0, [false; 3]),
+            (4.0, [false, true, false]),
+            (5.0, [false, true, false]),
+        ];
+        for (t, failed) in steps {
+            f.observe(t, &failed);
+        }
+        f.close(6.0);
+        let w = |start, end, actuators: &[usize]| Window {
+            start,
+            end,
+            actuators: actuators.to_vec(),
+        };
+        assert_eq!(
+            f.windows,
+            vec![w(1.0, 2.0, &[0]), w(2.0, 3.0, &[0, 2]), w(4.0, 6.0, &[1])]
+        );
+    }
+
+    #[test]
+    fn polylines_respect_the_cap_and_keep_spikes() {
+        let dir = TestDir::new("svg", "cap");
+        let mut info = info();
+        info.sample_period = 0.001;
+        info.duration = 30.0;
+        let spike = 12_345;
+        let doc = record(&info, &dir, 0.0, 30_000, |f| {
+            if f.step == spike {
+                f.output[0] = 100.0;
+                f.applied[1] = -1e3;
+            }
+        });
+        let elements = check(&doc);
+        for p in elements.iter().filter(|e| e.name == "polyline") {
+            let n = points_of(p).len();
+            assert!(n <= MAX_POINTS, "{}: {n} points", p.attrs["data-series"]);
+        }
+        let axis = TimeAxis::new(0.0, 30.0);
+        let x_spike = axis.x(spike as f64 * 0.001);
+        // the top-most point of h is the spike; the lowest of u2 too
+        let h = points_of(series(&elements, "h"));
+        let top = h
+            .iter()
+            .cloned()
+            .fold((0.0, f64::INFINITY), |a, p| if p.1 < a.1 { p } else { a });
+        assert!((top.0 - x_spike).abs() < 0.06, "{top:?} vs {x_spike}");
+        let u2 = points_of(series(&elements, "u2"));
+        let low = u2.iter().cloned().fold(
+            (0.0, f64::NEG_INFINITY),
+            |a, p| if p.1 > a.1 { p } else { a },
+        );
+        assert!((low.0 - x_spike).abs() < 0.06, "{low:?} vs {x_spike}");
+    }
+
+    #[test]
+    fn reducer_keeps_first_last_and_extremes() {
+        let mut r = Reducer::new(1.0, 2);
+        let n = 100_000u64;
+        for k in 0..n {
+            let t = k as f64 / (n - 1) as f64;
+            let mut v = (t * 40.0).sin();
+            if k == 31_337 {
+                v = 7.0;
+            }
+            if k == 77_777 {
+                v = -9.0;
+            }
+            r.push(t, &[v, k as f64]);
+        }
+        let p = r.points(0);
+        assert!(p.len() <= MAX_POINTS);
+        assert!(p.contains(&(31_337.0 / (n - 1) as f64, 7.0)));
+        assert!(p.contains(&(77_777.0 / (n - 1) as f64, -9.0)));
+        assert_eq!(p[0].0, 0.0);
+        assert_eq!(p.last().unwrap().0, 1.0);
+        assert!(p.windows(2).all(|w| w[0].0 < w[1].0), "in time order");
+        // a monotonic series keeps each bucket's first and last sample only
+        let q = r.points(1);
+        assert_eq!(q.len(), 2 * BUCKETS);
+        // few samples are all kept
+        let mut few = Reducer::new(1.0, 1);
+        for k in 0..=100 {
+            few.push(k as f64 / 100.0, &[(k % 7) as f64]);
+        }
+        assert_eq!(few.points(0).len(), 101);
+    }
+
+    #[test]
+    fn zero_error_is_clamped_on_the_log_axis() {
+        let dir = TestDir::new("svg", "log_clamp");
+        let doc = record(&info(), &dir, 0.0, 100, |f| {
+            if (10..20).contains(&f.step) {
+                f.error_norm = 0.0;
+            }
+            if f.step == 30 {
+                f.error_norm = 1e-300;
+            }
+        });
+        let elements = check(&doc);
+        let frame = frames(&elements)[2];
+        let (top, bottom) = (num(frame, "y"), num(frame, "y") + num(frame, "height"));
+        let e = points_of(series(&elements, "error norm"));
+        assert!(e
+            .iter()
+            .all(|&(_, y)| (top - 0.05..=bottom + 0.05).contains(&y)));
+        // the floor, 1e-9, is the bottom decade; zero and 1e-300 sit on it
+        let lowest = e.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+        assert!((lowest - bottom).abs() < 0.06, "{lowest} vs {bottom}");
+        let axis = TimeAxis::new(0.0, 1.0);
+        let at = |t: f64| {
+            e.iter()
+                .find(|p| (p.0 - axis.x(t)).abs() < 0.06)
+                .unwrap_or_else(|| panic!("no point at t = {t}"))
+                .1
+        };
+        assert!((at(0.15) - bottom).abs() < 0.06);
+        assert!((at(0.30) - bottom).abs() < 0.06);
+        // decade labels, down to 10^−9
+        let texts: Vec<&str> = elements
+            .iter()
+            .filter(|e| e.name == "text")
+            .map(|e| e.text.as_str())
+            .collect();
+        assert!(texts.contains(&"10\u{2212}9"), "{texts:?}");
+        assert!(texts.contains(&"100"), "{texts:?}");
+        assert_eq!(Scale::log(0.0, 0.0).frac(0.0), 0.0);
+        assert!(Scale::log(0.0, 5.0).frac(f64::MIN_POSITIVE).is_finite());
+    }
+
+    #[test]
+    fn ticks_use_1_2_5_steps_and_readable_labels() {
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+        for (range, target, step) in [
+            (200.0, 10, 20.0),
+            (1.0, 10, 0.1),
+            (0.3, 4, 0.1),
+            (7.0, 4, 2.0),
+            (0.002, 4, 0.0005),
+            (1.08, 5, 0.2),
+            (3.3e-5, 5, 5e-6),
+        ] {
+            let got = nice_step(range, target);
+            assert!(close(got, step), "nice_step({range}, {target}) = {got}");
+        }
+        let labels = |lo, hi, target| -> Vec<String> {
+            linear_ticks(lo, hi, target)
+                .into_iter()
+                .map(|(_, l)| l)
+                .collect()
+        };
+        assert_eq!(
+            labels(0.0, 200.0, 10),
+            (0..=10).map(|k| (20 * k).to_string()).collect::<Vec<_>>()
+        );
+        assert_eq!(labels(-0.95, 1.05, 4), ["\u{2212}0.5", "0", "0.5", "1.0"]);
+        assert_eq!(
+            labels(0.0009, 0.0029, 4),
+            ["0.0010", "0.0015", "0.0020", "0.0025"]
+        );
+        assert_eq!(
+            labels(-0.04, 1.04, 5),
+            ["0", "0.2", "0.4", "0.6", "0.8", "1.0"]
+        );
+        assert_eq!(labels(0.0, 3e7, 3), ["0", "1e7", "2e7", "3e7"]);
+        assert_eq!(
+            labels(0.0, 3e-6, 3),
+            ["0", "1e\u{2212}6", "2e\u{2212}6", "3e\u{2212}6"]
+        );
+        let mut s = String::new();
+        coord(&mut s, -0.001, 2);
+        s.push(' ');
+        coord(&mut s, 12.50, 2);
+        s.push(' ');
+        coord(&mut s, 3.0, 1);
+        assert_eq!(s, "0 12.5 3");
+    }
+
+    #[test]
+    fn names_are_escaped() {
+        let dir = TestDir::new("svg", "escape");
+        let mut info = info();
+        info.scenario = "a<b & \"c\"".into();
+        info.output_names[0] = "x'<y>".into();
+        info.patterns[1].name = "p&q".into();
+        let doc = record(&info, &dir, 0.1, 20, |_| {});
+        let elements = check(&doc);
+        let texts: Vec<&str> = elements
+            .iter()
+            .filter(|e| e.name == "text")
+            .map(|e| e.text.as_str())
+            .collect();
+        assert!(
+            texts.contains(&"a<b & \"c\" \u{2014} qp allocation"),
+            "{texts:?}"
+        );
+        assert!(texts.contains(&"x'<y> reference"));
+        series(&elements, "pattern p&q");
+    }
+
+    #[test]
+    fn non_finite_value_fails_and_leaves_no_file() {
+        type Poison = fn(&mut Fake);
+        let cases: [(&str, Poison, &[&str]); 4] = [
+            (
+                "output",
+                |f| f.output[1] = f64::NAN,
+                &["output[1]", "theta", "NaN"],
+            ),
+            (
+                "error",
+                |f| f.error_norm = f64::INFINITY,
+                &["error_norm", "inf"],
+            ),
+            (
+                "applied",
+                |f| f.applied[2] = f64::NEG_INFINITY,
+                &["applied[2]", "u3"],
+            ),
+            (
+                "chi",
+                |f| f.chi[1][1] = f64::NAN,
+                &["a3_failed", "chi[1]", "u2"],
+            ),
+        ];
+        for (name, poison, needles) in cases {
+            let dir = TestDir::new("svg", &format!("non_finite_{name}"));
+            let path = dir.0.join("plot.svg");
+            let info = info();
+            let mut rec = SvgPlotRecorder::new(&path, 0.03);
+            rec.begin(&info).unwrap();
+            for k in 0..7 {
+                Fake::new(k, &info).with_view(|v| rec.step(v)).unwrap();
+            }
+            let mut bad = Fake::new(7, &info);
+            poison(&mut bad);
+            let err = bad.with_view(|v| rec.step(v)).unwrap_err().to_string();
+            for needle in needles.iter().chain(&["t = 0.07"]) {
+                assert!(err.contains(needle), "{name}: `{needle}` not in: {err}");
+            }
+            assert!(dir.entries().is_empty(), "{name}: left {:?}", dir.entries());
+            assert!(rec.finish().is_err());
+            drop(rec);
+            assert!(dir.entries().is_empty(), "{name}: left {:?}", dir.entries());
+        }
+    }
+
+    #[test]
+    fn drop_without_finish_and_empty_runs_leave_no_file() {
+        let dir = TestDir::new("svg", "drop");
+        let path = dir.0.join("plot.svg");
+        let info = info();
+        let mut rec = SvgPlotRecorder::new(&path, 0.03);
+        rec.begin(&info).unwrap();
+        for k in 0..10 {
+            Fake::new(k, &info).with_view(|v| rec.step(v)).unwrap();
+        }
+        assert_eq!(
+            dir.entries().len(),
+            1,
+            "the temporary file exists while recording"
+        );
+        drop(rec);
+        assert!(dir.entries().is_empty(), "left {:?}", dir.entries());
+
+        let mut rec = SvgPlotRecorder::new(&path, 0.03);
+        rec.begin(&info).unwrap();
+        let err = rec.finish().unwrap_err().to_string();
+        assert!(err.contains("no step"), "{err}");
+        assert!(dir.entries().is_empty(), "left {:?}", dir.entries());
+    }
+}
