@@ -37,6 +37,9 @@
 //!   unconstrained row-wise parameterization, so the adaptive laws with its regressors are the
 //!   exact ones; the command never leaves the room and is continuous in the state. With the
 //!   interior solution and all of n fitting, `u = τ_unc`, the fixed `pinv` bank's command.
+//!   When the demand does *not* fit (the QP reports it unattainable) that exactness is lost,
+//!   and the compensator uses the `LocalMap` rows below for that step, whose saturated rows stop
+//!   adapting.
 //! * `LocalMap` (DESIGN §2.5 literally): re-evaluate the rows with the QP's local map — free
 //!   rows get the local weighted pseudo-inverse and the known offset `o = −A_Fr B_S u_S`, rows
 //!   at a bound output the bound with zero regressors (they do not adapt while saturated). With
@@ -116,8 +119,10 @@ pub enum AllocationSetup {
 /// How a QP compensator turns its solution into rows of command and regressors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum QpRows {
-    /// Command = the QP solution u*; regressors = those of the unconstrained map (pass 1).
-    /// Exact while the demand fits the room (`B_H u* = d`), continuous, never leaves the room.
+    /// Command = the QP solution u* (plus the null-space part of the row-wise command that
+    /// fits); regressors = those of the unconstrained map (pass 1). Exact while the demand fits
+    /// the room (`B_H u = d`), continuous, never leaves the room; `LocalMap` rows on steps where
+    /// the demand does not fit.
     #[default]
     Solution,
     /// DESIGN §2.5 literally: re-evaluate the rows with the local map (free rows: local
@@ -450,7 +455,8 @@ impl Bank {
             if sol.path == SolvePath::Fallback {
                 stats.fallbacks += 1;
             }
-            match self.qp_rows {
+            let rows_mode = if self.qp_rows == QpRows::Solution && qp.solution().unattainable { QpRows::LocalMap } else { self.qp_rows };
+            match rows_mode {
                 QpRows::Solution => {
                     // Command u* + α n: the QP's solution plus as much (α ∈ [0, 1]) of the
                     // null-space part n = τ_unc − A_unc d of the row-wise command as fits the
