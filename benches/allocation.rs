@@ -18,9 +18,7 @@
 //!
 //! No timing is asserted anywhere; the checks are on the problems only.
 
-use afc_allocation::{
-    Bounds, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, SolvePath,
-};
+use afc_allocation::{Bounds, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, SolvePath};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
@@ -98,8 +96,7 @@ fn make_case(m: usize, n: usize, regime: Regime, seed: u64) -> Case {
     let mut rng = SplitMix64(seed);
     let weights = DVector::from_fn(m, |_, _| rng.uniform(0.5, 2.0));
     let structure = symmetric_box(m, 1.0);
-    let mut auto =
-        QpAllocator::new(n, weights.clone(), &structure, QpSettings::default()).expect("valid QP");
+    let mut auto = QpAllocator::new(n, weights.clone(), &structure, QpSettings::default()).expect("valid QP");
     let mut forced = QpAllocator::new(
         n,
         weights.clone(),
@@ -163,11 +160,7 @@ fn make_case(m: usize, n: usize, regime: Regime, seed: u64) -> Case {
             continue;
         }
         let du = (&forced.solution().u - &auto.solution().u).amax();
-        assert!(
-            du < 1e-6,
-            "m{m}_n{n}/{}: forced and auto solutions differ by {du}",
-            regime.name()
-        );
+        assert!(du < 1e-6, "m{m}_n{n}/{}: forced and auto solutions differ by {du}", regime.name());
         active_total += active;
         problems.push(p);
     }
@@ -206,8 +199,7 @@ fn bench_qp(c: &mut Criterion) {
                     force_solver: force,
                     ..QpSettings::default()
                 };
-                let mut qp = QpAllocator::new(n, case.weights.clone(), &structure, settings)
-                    .expect("valid QP");
+                let mut qp = QpAllocator::new(n, case.weights.clone(), &structure, settings).expect("valid QP");
                 let id = BenchmarkId::new(format!("m{m}_n{n}/{}", regime.name()), solver);
                 let mut k = 0usize;
                 group.bench_function(id, |bench| {
@@ -237,17 +229,14 @@ fn bench_fixed(c: &mut Criterion) {
     for (si, &(m, n)) in SIZES.iter().enumerate() {
         // Same B's as the active QP case of this size.
         let case = make_case(m, n, Regime::Active, 0xAFC0_0000 + (si * 2 + 1) as u64);
-        let mut fixed =
-            FixedAllocator::new(FixedRule::Pinv(case.weights.clone()), n, m).expect("valid rule");
+        let mut fixed = FixedAllocator::new(FixedRule::Pinv(case.weights.clone()), n, m).expect("valid rule");
         let mut out = LocalMap::zeros(m, n);
         let mut k = 0usize;
         group.bench_function(BenchmarkId::new("pinv", format!("m{m}_n{n}")), |bench| {
             bench.iter(|| {
                 let p = &case.problems[k % PROBLEMS];
                 k = k.wrapping_add(1);
-                fixed
-                    .map_into(black_box(&p.b), &mut out)
-                    .expect("full rank");
+                fixed.map_into(black_box(&p.b), &mut out).expect("full rank");
                 black_box(out.map[(0, 0)]);
             })
         });

@@ -17,7 +17,7 @@
 //!   long as the active set is. The setup checks the state saturates (QP: a row at a bound and
 //!   a Clarabel solve per step; fixed: a command beyond the limits) and prints the per-step
 //!   solve counts; the QP cases check again after measuring that a row is still at a bound.
-//! * `run/ch6_lock_in_place/{fixed,qp}`: [`Simulation::run`] of the first [`RUN_S`] of the
+//! * `run/ch6_lock_in_place_limited/{fixed,qp}`: [`Simulation::run`] of the first [`RUN_S`] of the
 //!   scenario with the metrics recorder attached (as `afc run` has, no file output); the build
 //!   is setup, not timed. Throughput is in control steps. No bound is met in that window, so
 //!   the QP run takes the closed-form path on every solve (the count is printed).
@@ -80,10 +80,7 @@ fn any_row_at_bound(sim: &Simulation) -> bool {
 fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
     let sc = scenario_with_duration(STATE_AT_S);
     let mut built = sc.build(ov).expect("scenario builds");
-    let outcome = built
-        .simulation
-        .run(&built.info, &mut [])
-        .expect("warm-up run");
+    let outcome = built.simulation.run(&built.info, &mut []).expect("warm-up run");
     let mut sim = built.simulation;
     let t = outcome.steps as f64 * sim.timing.sample_period;
     let x = outcome.final_state;
@@ -114,12 +111,7 @@ fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
     sim.bank.adapt(&sig);
     let stats2 = sim.bank.command(t, &sig, &mut tau).expect("command");
     sim.bank.adapt(&sig_reversed);
-    let limit = sim
-        .limits
-        .upper
-        .iter()
-        .cloned()
-        .fold(f64::INFINITY, f64::min);
+    let limit = sim.limits.upper.iter().cloned().fold(f64::INFINITY, f64::min);
     eprintln!(
         "{name}: t = {t:.3} s, τ_c = {:.1?}, |e_a| = {:.3e}, per step: {} QP solves, {} Clarabel, {} fallbacks, {} pinned; rows at a bound: {}",
         tau.as_slice(),
@@ -139,11 +131,7 @@ fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
             stats.clarabel_solves >= 1 && stats2.clarabel_solves >= 1,
             "{name}: Clarabel did not run"
         );
-        assert_eq!(
-            stats.fallbacks + stats2.fallbacks,
-            0,
-            "{name}: fallback solves"
-        );
+        assert_eq!(stats.fallbacks + stats2.fallbacks, 0, "{name}: fallback solves");
     } else {
         assert!(
             tau.amax() > limit,
@@ -161,11 +149,7 @@ fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
 
 fn bench_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("step/ch6");
-    for (name, ov) in [
-        ("fixed", FIXED),
-        ("qp_auto", QP_AUTO),
-        ("qp_clarabel", QP_CLARABEL),
-    ] {
+    for (name, ov) in [("fixed", FIXED), ("qp_auto", QP_AUTO), ("qp_clarabel", QP_CLARABEL)] {
         let mut fx = step_fixture(&format!("step/ch6/{name}"), ov);
         let mut k = 0u64;
         let mut clarabel_solves = 0u64;
@@ -178,12 +162,8 @@ fn bench_step(c: &mut Criterion) {
                     sig_reversed,
                     tau,
                 } = &mut fx;
-                let stats = sim
-                    .bank
-                    .command(*t, black_box(&*sig), tau)
-                    .expect("command");
-                sim.bank
-                    .adapt(if k & 1 == 0 { &*sig } else { &*sig_reversed });
+                let stats = sim.bank.command(*t, black_box(&*sig), tau).expect("command");
+                sim.bank.adapt(if k & 1 == 0 { &*sig } else { &*sig_reversed });
                 k = k.wrapping_add(1);
                 clarabel_solves += u64::from(stats.clarabel_solves);
                 black_box((tau[0], stats))
@@ -204,37 +184,24 @@ fn bench_step(c: &mut Criterion) {
 }
 
 fn bench_run(c: &mut Criterion) {
-    let mut group = c.benchmark_group("run/ch6_lock_in_place");
+    let mut group = c.benchmark_group("run/ch6_lock_in_place_limited");
     group.sample_size(10);
     let sc = scenario_with_duration(RUN_S);
     for (name, ov) in [("fixed", FIXED), ("qp", QP_AUTO)] {
-        let steps = sc
-            .build(ov)
-            .expect("scenario builds")
-            .simulation
-            .timing
-            .steps();
+        let steps = sc.build(ov).expect("scenario builds").simulation.timing.steps();
         group.throughput(Throughput::Elements(steps));
         group.bench_function(name, |b| {
             b.iter_batched_ref(
                 || sc.build(ov).expect("scenario builds"),
-                |built| {
-                    built
-                        .simulation
-                        .run(&built.info, &mut [&mut built.metrics])
-                        .expect("run")
-                },
+                |built| built.simulation.run(&built.info, &mut [&mut built.metrics]).expect("run"),
                 BatchSize::PerIteration,
             )
         });
         let mut built = sc.build(ov).expect("scenario builds");
-        built
-            .simulation
-            .run(&built.info, &mut [&mut built.metrics])
-            .expect("run");
+        built.simulation.run(&built.info, &mut [&mut built.metrics]).expect("run");
         let summary = built.metrics.summary(Vec::new());
         eprintln!(
-            "run/ch6_lock_in_place/{name}: {steps} steps, {} Clarabel solves",
+            "run/ch6_lock_in_place_limited/{name}: {steps} steps, {} Clarabel solves",
             summary.clarabel_solves
         );
     }

@@ -6,16 +6,40 @@ pub const SCENARIOS: &[(&str, &str)] = &[
     ("ch4_lock_in_place", include_str!("../scenarios/ch4_lock_in_place.toml")),
     ("ch4_sinusoidal", include_str!("../scenarios/ch4_sinusoidal.toml")),
     ("ch4_sinusoidal_tuned", include_str!("../scenarios/ch4_sinusoidal_tuned.toml")),
-    ("ch4_lock_in_place_limited", include_str!("../scenarios/ch4_lock_in_place_limited.toml")),
-    ("ch4_lock_in_place_limited_uniform", include_str!("../scenarios/ch4_lock_in_place_limited_uniform.toml")),
+    (
+        "ch4_lock_in_place_limited",
+        include_str!("../scenarios/ch4_lock_in_place_limited.toml"),
+    ),
+    (
+        "ch4_lock_in_place_limited_uniform",
+        include_str!("../scenarios/ch4_lock_in_place_limited_uniform.toml"),
+    ),
     ("ch6_lock_in_place", include_str!("../scenarios/ch6_lock_in_place.toml")),
-    ("ch6_square_constant_basis", include_str!("../scenarios/ch6_square_constant_basis.toml")),
-    ("ch6_square_constant_basis_tuned", include_str!("../scenarios/ch6_square_constant_basis_tuned.toml")),
+    (
+        "ch6_square_constant_basis",
+        include_str!("../scenarios/ch6_square_constant_basis.toml"),
+    ),
+    (
+        "ch6_square_constant_basis_tuned",
+        include_str!("../scenarios/ch6_square_constant_basis_tuned.toml"),
+    ),
     ("ch6_square_wave_basis", include_str!("../scenarios/ch6_square_wave_basis.toml")),
-    ("ch6_square_wave_basis_tuned", include_str!("../scenarios/ch6_square_wave_basis_tuned.toml")),
-    ("ch6_lock_in_place_limited", include_str!("../scenarios/ch6_lock_in_place_limited.toml")),
-    ("ch6_lock_in_place_limited_uniform", include_str!("../scenarios/ch6_lock_in_place_limited_uniform.toml")),
-    ("ch6_lock_in_place_rate_limited", include_str!("../scenarios/ch6_lock_in_place_rate_limited.toml")),
+    (
+        "ch6_square_wave_basis_tuned",
+        include_str!("../scenarios/ch6_square_wave_basis_tuned.toml"),
+    ),
+    (
+        "ch6_lock_in_place_limited",
+        include_str!("../scenarios/ch6_lock_in_place_limited.toml"),
+    ),
+    (
+        "ch6_lock_in_place_limited_uniform",
+        include_str!("../scenarios/ch6_lock_in_place_limited_uniform.toml"),
+    ),
+    (
+        "ch6_lock_in_place_rate_limited",
+        include_str!("../scenarios/ch6_lock_in_place_rate_limited.toml"),
+    ),
 ];
 
 /// What `afc` with no arguments compares: a limit-aware scenario.

@@ -71,7 +71,9 @@ pub struct FailureUnits {
 
 impl FailureUnits {
     pub fn singletons(m: usize) -> Self {
-        Self { units: (0..m).map(|j| vec![j]).collect() }
+        Self {
+            units: (0..m).map(|j| vec![j]).collect(),
+        }
     }
     /// Groups must partition `0..m`; the caller validates (see the scenario loader).
     pub fn new(units: Vec<Vec<usize>>) -> Self {

@@ -8,12 +8,12 @@
 // so that NaN fails every check.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
-pub mod record;
-pub mod failures;
-pub mod plants;
-pub mod control;
-pub mod sim;
-pub mod metrics;
-pub mod scenario;
 pub mod builtin;
+pub mod control;
+pub mod failures;
+pub mod metrics;
+pub mod plants;
+pub mod record;
 pub mod report;
+pub mod scenario;
+pub mod sim;

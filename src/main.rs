@@ -14,7 +14,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "afc", version, about = "Adaptive actuator-failure compensation for redundant robots: fixed vs QP allocation")]
+#[command(
+    name = "afc",
+    version,
+    about = "Adaptive actuator-failure compensation for redundant robots: fixed vs QP allocation"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -85,8 +89,21 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         None => compare(builtin::DEFAULT_SCENARIO, None, None, false, false),
-        Some(Command::Run { scenario, allocation, solver, out, json, csv }) => run(&scenario, allocation, solver, out, json, csv),
-        Some(Command::Compare { scenario, solver, out, json, csv }) => compare(&scenario, solver, out, json, csv),
+        Some(Command::Run {
+            scenario,
+            allocation,
+            solver,
+            out,
+            json,
+            csv,
+        }) => run(&scenario, allocation, solver, out, json, csv),
+        Some(Command::Compare {
+            scenario,
+            solver,
+            out,
+            json,
+            csv,
+        }) => compare(&scenario, solver, out, json, csv),
         Some(Command::List) => list(),
     };
     match result {
@@ -109,10 +126,17 @@ fn load(arg: &str) -> Result<Scenario, Failure> {
         return Ok(scenario::load(path)?);
     }
     let stem = arg.strip_suffix(".toml").unwrap_or(arg);
-    let stem = Path::new(stem).file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = Path::new(stem)
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     match builtin::find(&stem) {
-        Some(text) if !arg.contains('/') || arg.starts_with("scenarios/") => Ok(scenario::parse(&stem, &format!("scenarios/{stem}.toml"), text)?),
-        _ => Err(Failure::Input(format!("{arg}: no such file, and no built-in scenario of that name (see `afc list`)"))),
+        Some(text) if !arg.contains('/') || arg.starts_with("scenarios/") => {
+            Ok(scenario::parse(&stem, &format!("scenarios/{stem}.toml"), text)?)
+        }
+        _ => Err(Failure::Input(format!(
+            "{arg}: no such file, and no built-in scenario of that name (see `afc list`)"
+        ))),
     }
 }
 
@@ -189,7 +213,10 @@ fn compare(arg: &str, solver: Option<Solver>, out: Option<PathBuf>, json: bool, 
     let table = afc::report::table(&sc.file.description, &[&fixed, &qp], &notes);
     if json {
         eprint!("{table}");
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "fixed": fixed, "qp": qp })).expect("summary serializes"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "fixed": fixed, "qp": qp })).expect("summary serializes")
+        );
     } else {
         print!("{table}");
     }
@@ -203,7 +230,10 @@ fn list() -> Result<(), Failure> {
         rows.push((name.to_string(), sc.file.description.clone()));
     }
     if let Ok(dir) = std::fs::read_dir("scenarios") {
-        let mut extra: Vec<PathBuf> = dir.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+        let mut extra: Vec<PathBuf> = dir
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .collect();
         extra.sort();
         for p in extra {
             let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();

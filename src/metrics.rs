@@ -14,7 +14,7 @@
 //! * per actuator peak and RMS of the applied effort; per pattern the ranges of χ, θ, ρ and
 //!   whether they stayed inside their boxes.
 
-use crate::record::{Recorder, RecordError, RunInfo, StepView};
+use crate::record::{RecordError, Recorder, RunInfo, StepView};
 use serde::Serialize;
 
 pub const SETTLE_FRACTION: f64 = 0.05;
@@ -156,13 +156,30 @@ pub struct MetricsRecorder {
 impl MetricsRecorder {
     /// `boundaries`: failure event times inside (0, duration); `lower`/`upper`: actuator limits
     /// (for `limit_fraction`); boxes as returned by `Bank::estimate_boxes`.
-    pub fn new(boundaries: Vec<f64>, duration: f64, lower: Vec<f64>, upper: Vec<f64>, theta_box: Vec<(f64, f64)>, rho_boxes: Vec<Vec<(f64, f64)>>) -> Self {
+    pub fn new(
+        boundaries: Vec<f64>,
+        duration: f64,
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        theta_box: Vec<(f64, f64)>,
+        rho_boxes: Vec<Vec<(f64, f64)>>,
+    ) -> Self {
         let mut edges = vec![0.0];
         edges.extend(boundaries.iter().copied());
         edges.push(duration);
         let segs = edges
             .windows(2)
-            .map(|w| SegmentAcc { start: w[0], end: w[1], sum_sq: 0.0, peak: 0.0, last: 0.0, count: 0, clipped: 0, force_sq: 0.0, samples: Vec::new() })
+            .map(|w| SegmentAcc {
+                start: w[0],
+                end: w[1],
+                sum_sq: 0.0,
+                peak: 0.0,
+                last: 0.0,
+                count: 0,
+                clipped: 0,
+                force_sq: 0.0,
+                samples: Vec::new(),
+            })
             .collect();
         Self {
             boundaries,
@@ -229,7 +246,12 @@ impl MetricsRecorder {
                     })
                 };
                 let tail_from = s.end - TAIL_FRACTION * (s.end - s.start);
-                let tail_peak = s.samples.iter().filter(|&&(t, _)| t >= tail_from).map(|&(_, e)| e).fold(0.0, f64::max);
+                let tail_peak = s
+                    .samples
+                    .iter()
+                    .filter(|&&(t, _)| t >= tail_from)
+                    .map(|&(_, e)| e)
+                    .fold(0.0, f64::max);
                 Segment {
                     tail_peak,
                     start_s: s.start,
@@ -250,10 +272,20 @@ impl MetricsRecorder {
             .enumerate()
             .map(|(i, p)| PatternEstimates {
                 name: p.name.clone(),
-                chi: Range { min: self.chi_range[i].0, max: self.chi_range[i].1 },
+                chi: Range {
+                    min: self.chi_range[i].0,
+                    max: self.chi_range[i].1,
+                },
                 chi_final_mean: self.chi_final[i],
                 theta: self.theta_range[i].iter().map(|r| Range { min: r.0, max: r.1 }).collect(),
-                rho: if p.failed.is_empty() { None } else { Some(Range { min: self.rho_range[i].0, max: self.rho_range[i].1 }) },
+                rho: if p.failed.is_empty() {
+                    None
+                } else {
+                    Some(Range {
+                        min: self.rho_range[i].0,
+                        max: self.rho_range[i].1,
+                    })
+                },
                 inside_boxes: self.inside[i],
             })
             .collect();
@@ -266,21 +298,39 @@ impl MetricsRecorder {
             steps: self.steps,
             sim_time_s: self.steps as f64 * info.sample_period,
             wall_time_s: 0.0,
-            tracking: ErrorStats { rms: (self.sum_sq / steps).sqrt(), peak: self.peak, last: self.last },
+            tracking: ErrorStats {
+                rms: (self.sum_sq / steps).sqrt(),
+                peak: self.peak,
+                last: self.last,
+            },
             segments,
             saturation_fraction: self.clipped as f64 / steps,
             limit_fraction: self.at_limit as f64 / steps,
             force_error_rms: (self.force_sq / steps).sqrt(),
-            allocation_latency_ns: Latency { median: pct(0.5), p99: pct(0.99), max: lat.last().copied().unwrap_or(0) },
+            allocation_latency_ns: Latency {
+                median: pct(0.5),
+                p99: pct(0.99),
+                max: lat.last().copied().unwrap_or(0),
+            },
             qp_solves: if is_qp { self.steps * info.patterns.len() as u64 } else { 0 },
             clarabel_solves: self.clarabel,
             solver_fallbacks: self.fallbacks,
             patterns: info.patterns.iter().map(|p| p.name.clone()).collect(),
             patterns_left_out,
-            effort: (0..self.effort_peak.len()).map(|j| ActuatorEffort { actuator: j + 1, peak: self.effort_peak[j], rms: (self.effort_sq[j] / steps).sqrt() }).collect(),
+            effort: (0..self.effort_peak.len())
+                .map(|j| ActuatorEffort {
+                    actuator: j + 1,
+                    peak: self.effort_peak[j],
+                    rms: (self.effort_sq[j] / steps).sqrt(),
+                })
+                .collect(),
             estimates_inside_boxes: self.inside.iter().all(|&b| b),
             estimates,
-            outputs: Outputs { mcap: None, svg: None, csv: None },
+            outputs: Outputs {
+                mcap: None,
+                svg: None,
+                csv: None,
+            },
         }
     }
 }
@@ -338,7 +388,9 @@ impl Recorder for MetricsRecorder {
             self.effort_sq[j] += a * a;
             if !v.failed[j] {
                 let tol = |b: f64| crate::sim::CLIP_TOLERANCE * (1.0 + b.abs());
-                if (self.upper[j].is_finite() && a >= self.upper[j] - tol(self.upper[j])) || (self.lower[j].is_finite() && a <= self.lower[j] + tol(self.lower[j])) {
+                if (self.upper[j].is_finite() && a >= self.upper[j] - tol(self.upper[j]))
+                    || (self.lower[j].is_finite() && a <= self.lower[j] + tol(self.lower[j]))
+                {
                     at_limit = true;
                 }
             }

@@ -31,14 +31,26 @@ pub fn table(description: &str, runs: &[&Summary], notes: &[String]) -> String {
     row("tracking rms", &|r| format!("{:.4e}", r.tracking.rms));
     row("tracking peak", &|r| format!("{:.4e}", r.tracking.peak));
     row("tracking final", &|r| format!("{:.4e}", r.tracking.last));
-    row("saturated steps (plant clipped)", &|r| format!("{:.2} %", 100.0 * r.saturation_fraction));
-    row("steps with an actuator at a limit", &|r| format!("{:.2} %", 100.0 * r.limit_fraction));
+    row("saturated steps (plant clipped)", &|r| {
+        format!("{:.2} %", 100.0 * r.saturation_fraction)
+    });
+    row("steps with an actuator at a limit", &|r| {
+        format!("{:.2} %", 100.0 * r.limit_fraction)
+    });
     row("force lost to clipping (rms)", &|r| format!("{:.3e}", r.force_error_rms));
     row("allocation latency median [ns]", &|r| r.allocation_latency_ns.median.to_string());
     row("allocation latency p99 [ns]", &|r| r.allocation_latency_ns.p99.to_string());
     row("allocation latency max [ns]", &|r| r.allocation_latency_ns.max.to_string());
-    row("QP solves / Clarabel / fallbacks", &|r| format!("{}/{}/{}", r.qp_solves, r.clarabel_solves, r.solver_fallbacks));
-    row("estimates inside their boxes", &|r| if r.estimates_inside_boxes { "yes".into() } else { "NO".into() });
+    row("QP solves / Clarabel / fallbacks", &|r| {
+        format!("{}/{}/{}", r.qp_solves, r.clarabel_solves, r.solver_fallbacks)
+    });
+    row("estimates inside their boxes", &|r| {
+        if r.estimates_inside_boxes {
+            "yes".into()
+        } else {
+            "NO".into()
+        }
+    });
     row("wall time [s]", &|r| format!("{:.2}", r.wall_time_s));
     let nseg = first.segments.len();
     for k in 0..nseg {
@@ -55,11 +67,18 @@ pub fn table(description: &str, runs: &[&Summary], notes: &[String]) -> String {
         row("peak", &|g| format!("{:.4e}", g.peak));
         row("final", &|g| format!("{:.4e}", g.last));
         row("final / peak", &|g| format!("{:.2} %", 100.0 * g.last / g.peak.max(1e-300)));
-        row("peak over last 10 % / peak", &|g| format!("{:.2} %", 100.0 * g.tail_peak / g.peak.max(1e-300)));
+        row("peak over last 10 % / peak", &|g| {
+            format!("{:.2} %", 100.0 * g.tail_peak / g.peak.max(1e-300))
+        });
         row("settling time [s]", &|g| opt(g.settling_time_s));
         row("saturated steps", &|g| format!("{:.2} %", 100.0 * g.saturation_fraction));
     }
-    let files: Vec<String> = runs.iter().flat_map(|r| [&r.outputs.mcap, &r.outputs.svg, &r.outputs.csv]).flatten().cloned().collect();
+    let files: Vec<String> = runs
+        .iter()
+        .flat_map(|r| [&r.outputs.mcap, &r.outputs.svg, &r.outputs.csv])
+        .flatten()
+        .cloned()
+        .collect();
     if !files.is_empty() {
         let _ = writeln!(s, "\nwritten: {}", files.join(", "));
     }

@@ -10,7 +10,7 @@ use crate::control::bank::{fixed_allocator, FixedRuleSpec, QpRows};
 use crate::control::{build_patterns, AllocationSetup, Backstepping, Bank, BankConfig, Family, Pattern, PatternSpec, Reference, SlotineLi};
 use crate::failures::{Basis, FailureEvent, FailureSchedule, FailureSignal, FailureUnits};
 use crate::metrics::MetricsRecorder;
-use crate::plants::{PlatformCh4, PlatformCh6, Plant};
+use crate::plants::{Plant, PlatformCh4, PlatformCh6};
 use crate::record::{PatternInfo, RunInfo};
 use crate::sim::{input_matrix_at, ActuatorLimits, Simulation, Timing};
 use afc_allocation::QpSettings;
@@ -31,7 +31,11 @@ pub struct ScenarioError {
 impl std::fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         // line 0: no position (the file could not be read)
-        let at = if self.line == 0 { self.file.clone() } else { format!("{}:{}:{}", self.file, self.line, self.column) };
+        let at = if self.line == 0 {
+            self.file.clone()
+        } else {
+            format!("{}:{}:{}", self.file, self.line, self.column)
+        };
         if self.field.is_empty() {
             write!(f, "{at}: {}", self.message)
         } else {
@@ -154,7 +158,12 @@ pub struct ControllerSpec {
 fn intervals<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 2]>>, D::Error> {
     let list: Vec<Vec<f64>> = Vec::deserialize(d)?;
     let each = list.iter().enumerate().map(|(i, b)| {
-        <[f64; 2]>::try_from(b.as_slice()).map_err(|_| serde::de::Error::custom(format!("expected intervals [lower, upper] of 2 numbers; interval {i} has {}", b.len())))
+        <[f64; 2]>::try_from(b.as_slice()).map_err(|_| {
+            serde::de::Error::custom(format!(
+                "expected intervals [lower, upper] of 2 numbers; interval {i} has {}",
+                b.len()
+            ))
+        })
     });
     each.collect::<Result<Vec<_>, _>>().map(Some)
 }
@@ -241,8 +250,12 @@ pub enum SolverChoice {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
 pub enum FixedRuleFile {
-    Select { actuators: Vec<usize> },
-    Share { groups: Vec<Vec<usize>> },
+    Select {
+        actuators: Vec<usize>,
+    },
+    Share {
+        groups: Vec<Vec<usize>>,
+    },
     /// (a struct variant so that unknown keys are rejected, see [`BasisSpec::Constant`])
     Pinv {},
 }
@@ -353,7 +366,9 @@ pub struct OutputSpec {
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { record_period: default_record_period() }
+        Self {
+            record_period: default_record_period(),
+        }
     }
 }
 
@@ -414,7 +429,9 @@ impl<'a> Locator<'a> {
             match seg {
                 Seg::Key(k) => {
                     let Some(t) = table else { break };
-                    let Some((key, v)) = t.iter().find(|(key, _)| key.get_ref() == k) else { break };
+                    let Some((key, v)) = t.iter().find(|(key, _)| key.get_ref() == k) else {
+                        break;
+                    };
                     span = key.span();
                     if !matches!(v.get_ref(), DeValue::Table(_)) {
                         span = v.span();
@@ -443,7 +460,19 @@ impl<'a> Locator<'a> {
         use toml::de::{DeTable, DeValue};
         fn walk(v: &DeValue<'_>, path: &str, end: usize, text: &str, best: &mut Option<(String, usize)>) {
             let children: Vec<(String, &toml::Spanned<DeValue<'_>>)> = match v {
-                DeValue::Table(t) => t.iter().map(|(k, val)| (if path.is_empty() { k.get_ref().to_string() } else { format!("{path}.{}", k.get_ref()) }, val)).collect(),
+                DeValue::Table(t) => t
+                    .iter()
+                    .map(|(k, val)| {
+                        (
+                            if path.is_empty() {
+                                k.get_ref().to_string()
+                            } else {
+                                format!("{path}.{}", k.get_ref())
+                            },
+                            val,
+                        )
+                    })
+                    .collect(),
                 DeValue::Array(a) => a.iter().enumerate().map(|(i, val)| (format!("{path}[{i}]"), val)).collect(),
                 _ => return,
             };
@@ -497,7 +526,13 @@ impl<'a> Locator<'a> {
 
     fn error(&self, path: &str, message: impl Into<String>) -> ScenarioError {
         let (line, column) = line_col(self.text, self.span(path).start);
-        ScenarioError { file: self.file.clone(), line, column, field: path.to_string(), message: message.into() }
+        ScenarioError {
+            file: self.file.clone(),
+            line,
+            column,
+            field: path.to_string(),
+            message: message.into(),
+        }
     }
 
     /// The dotted path of the innermost key whose key or value contains `offset` (or whose
@@ -515,7 +550,11 @@ impl<'a> Locator<'a> {
             match v {
                 DeValue::Table(t) => {
                     for (k, val) in t.iter() {
-                        let p = if path.is_empty() { k.get_ref().to_string() } else { format!("{path}.{}", k.get_ref()) };
+                        let p = if path.is_empty() {
+                            k.get_ref().to_string()
+                        } else {
+                            format!("{path}.{}", k.get_ref())
+                        };
                         if contains(&k.span(), offset) {
                             return Some(p);
                         }
@@ -584,14 +623,26 @@ pub struct Built {
 /// Reads and validates a scenario file. Errors name the file, line, column and field.
 pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError { file: file.clone(), line: 0, column: 0, field: String::new(), message: format!("cannot read: {e}") })?;
-    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: file.clone(),
+        line: 0,
+        column: 0,
+        field: String::new(),
+        message: format!("cannot read: {e}"),
+    })?;
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scenario".into());
     parse(&name, &file, &text)
 }
 
 /// Parses and validates scenario text (`file` is used in messages).
 pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioError> {
-    let loc = Locator { file: file.to_string(), text };
+    let loc = Locator {
+        file: file.to_string(),
+        text,
+    };
     let parsed: ScenarioFile = toml::from_str(text).map_err(|e: toml::de::Error| {
         let span = e.span().unwrap_or(0..0);
         let (mut line, mut column) = line_col(text, span.start);
@@ -624,18 +675,28 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
         }
         // a missing key is located at its table: name the key itself
         if let Some(key) = message.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
-            field = if field.is_empty() { key.to_string() } else { format!("{field}.{key}") };
+            field = if field.is_empty() {
+                key.to_string()
+            } else {
+                format!("{field}.{key}")
+            };
         }
         // an unknown key inside an internally tagged table (`[system]`, `signal = {..}`) is
         // reported at the table: point at the key itself
         if let Some(key) = message.strip_prefix("unknown field `").and_then(|m| m.split('`').next()) {
             let last = field.rsplit('.').next().unwrap_or_default();
             if last != key {
-                let candidate = if field.is_empty() { key.to_string() } else { format!("{field}.{key}") };
+                let candidate = if field.is_empty() {
+                    key.to_string()
+                } else {
+                    format!("{field}.{key}")
+                };
                 // in an array of such tables (`basis = [{..}]`) the error has the array's span:
                 // take the element with that key if only one has it
                 let len = loc.key_span(&field).map_or(0, |(_, len)| len);
-                let mut in_elements = (0..len).map(|i| format!("{field}[{i}].{key}")).filter_map(|c| loc.key_span(&c).map(|(s, _)| (c, s)));
+                let mut in_elements = (0..len)
+                    .map(|i| format!("{field}[{i}].{key}"))
+                    .filter_map(|c| loc.key_span(&c).map(|(s, _)| (c, s)));
                 let found = match (loc.key_span(&candidate), in_elements.next(), in_elements.next()) {
                     (Some((s, _)), _, _) => Some((candidate, s)),
                     (None, Some(only), None) => Some(only),
@@ -647,13 +708,30 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
                 }
             }
         }
-        ScenarioError { file: file.to_string(), line, column, field, message }
+        ScenarioError {
+            file: file.to_string(),
+            line,
+            column,
+            field,
+            message,
+        }
     })?;
-    let scenario = Scenario { name: name.to_string(), path: file.to_string(), text: text.to_string(), file: parsed };
+    let scenario = Scenario {
+        name: name.to_string(),
+        path: file.to_string(),
+        text: text.to_string(),
+        file: parsed,
+    };
     // Build once to run every semantic check (cheap: no simulation happens).
     scenario.build(Overrides::default())?;
-    scenario.build(Overrides { allocation: Some(AllocationMode::Qp), solver: None })?;
-    scenario.build(Overrides { allocation: Some(AllocationMode::Fixed), solver: None })?;
+    scenario.build(Overrides {
+        allocation: Some(AllocationMode::Qp),
+        solver: None,
+    })?;
+    scenario.build(Overrides {
+        allocation: Some(AllocationMode::Fixed),
+        solver: None,
+    })?;
     Ok(scenario)
 }
 
@@ -685,13 +763,19 @@ fn check_box(loc: &Locator, path: &str, b: [f64; 2]) -> Result<(f64, f64), Scena
     if b[0].is_finite() && b[1].is_finite() && b[0] <= b[1] {
         Ok((b[0], b[1]))
     } else {
-        Err(loc.error(path, format!("expected [lower, upper] with finite lower <= upper, got [{}, {}]", b[0], b[1])))
+        Err(loc.error(
+            path,
+            format!("expected [lower, upper] with finite lower <= upper, got [{}, {}]", b[0], b[1]),
+        ))
     }
 }
 
 impl Scenario {
     fn locator(&self) -> Locator<'_> {
-        Locator { file: self.path.clone(), text: &self.text }
+        Locator {
+            file: self.path.clone(),
+            text: &self.text,
+        }
     }
 
     /// The allocation mode after overrides.
@@ -705,11 +789,27 @@ impl Scenario {
         let f = &self.file;
         // --- system
         let plant: Box<dyn Plant> = match f.system {
-            SystemSpec::PlatformCh4 { m1, m2, m3, m_p, i_p, b0, g } => {
+            SystemSpec::PlatformCh4 {
+                m1,
+                m2,
+                m3,
+                m_p,
+                i_p,
+                b0,
+                g,
+            } => {
                 for (k, v) in [("m1", m1), ("m2", m2), ("m3", m3), ("m_p", m_p), ("i_p", i_p), ("b0", b0), ("g", g)] {
                     check_positive(&loc, &format!("system.{k}"), v)?;
                 }
-                Box::new(PlatformCh4 { m1, m2, m3, mp: m_p, ip: i_p, b0, g })
+                Box::new(PlatformCh4 {
+                    m1,
+                    m2,
+                    m3,
+                    mp: m_p,
+                    ip: i_p,
+                    b0,
+                    g,
+                })
             }
             SystemSpec::PlatformCh6 { m_p, i_p, b0, g } => {
                 for (k, v) in [("m_p", m_p), ("i_p", i_p), ("b0", b0), ("g", g)] {
@@ -725,7 +825,10 @@ impl Scenario {
         check_positive(&loc, "simulation.duration", sim.duration)?;
         check_positive(&loc, "simulation.sample_period", sim.sample_period)?;
         if sim.sample_period > sim.duration {
-            return Err(loc.error("simulation.sample_period", format!("expected at most the duration ({} s)", sim.duration)));
+            return Err(loc.error(
+                "simulation.sample_period",
+                format!("expected at most the duration ({} s)", sim.duration),
+            ));
         }
         if sim.duration / sim.sample_period > 1e8 {
             return Err(loc.error("simulation.sample_period", "expected at most 1e8 steps in a run"));
@@ -733,17 +836,27 @@ impl Scenario {
         if sim.substeps == 0 || sim.substeps > 1000 {
             return Err(loc.error("simulation.substeps", format!("expected 1..=1000, got {}", sim.substeps)));
         }
-        let timing = Timing { sample_period: sim.sample_period, duration: sim.duration, substeps: sim.substeps };
+        let timing = Timing {
+            sample_period: sim.sample_period,
+            duration: sim.duration,
+            substeps: sim.substeps,
+        };
         check_positive(&loc, "output.record_period", f.output.record_period)?;
         // --- initial state and reference
         check_len(&loc, "initial.output", &f.initial.output, n, "one per output")?;
         let rate0 = f.initial.output_rate.clone().unwrap_or_else(|| vec![0.0; n]);
         check_len(&loc, "initial.output_rate", &rate0, n, "one per output")?;
         for (i, v) in f.initial.output.iter().chain(rate0.iter()).enumerate() {
-            let path = if i < n { format!("initial.output[{i}]") } else { format!("initial.output_rate[{}]", i - n) };
+            let path = if i < n {
+                format!("initial.output[{i}]")
+            } else {
+                format!("initial.output_rate[{}]", i - n)
+            };
             check_finite(&loc, &path, *v)?;
         }
-        let x0 = plant.initial_state(&f.initial.output, &rate0).map_err(|e| loc.error("initial.output", e))?;
+        let x0 = plant
+            .initial_state(&f.initial.output, &rate0)
+            .map_err(|e| loc.error("initial.output", e))?;
         let r = &f.reference;
         check_len(&loc, "reference.offset", &r.offset, n, "one per output")?;
         let opt = |v: &Option<Vec<f64>>, key: &str| -> Result<Vec<f64>, ScenarioError> {
@@ -754,7 +867,12 @@ impl Scenario {
             }
             Ok(v)
         };
-        let reference = Reference { offset: opt(&Some(r.offset.clone()), "offset")?, amplitude: opt(&r.amplitude, "amplitude")?, omega: opt(&r.omega, "omega")?, phase: opt(&r.phase, "phase")? };
+        let reference = Reference {
+            offset: opt(&Some(r.offset.clone()), "offset")?,
+            amplitude: opt(&r.amplitude, "amplitude")?,
+            omega: opt(&r.omega, "omega")?,
+            phase: opt(&r.phase, "phase")?,
+        };
         // --- units and failures
         let units = match &f.bank.units {
             None => FailureUnits::singletons(m),
@@ -768,7 +886,10 @@ impl Scenario {
                     let mut v = Vec::new();
                     for (i, &a) in g.iter().enumerate() {
                         if a == 0 || a > m || seen[a - 1] {
-                            return Err(loc.error(&format!("bank.units[{u}][{i}]"), format!("expected an actuator number 1..={m} not used by another unit, got {a}")));
+                            return Err(loc.error(
+                                &format!("bank.units[{u}][{i}]"),
+                                format!("expected an actuator number 1..={m} not used by another unit, got {a}"),
+                            ));
                         }
                         seen[a - 1] = true;
                         v.push(a - 1);
@@ -776,7 +897,10 @@ impl Scenario {
                     out.push(v);
                 }
                 if let Some(j) = seen.iter().position(|s| !s) {
-                    return Err(loc.error("bank.units", format!("every actuator must belong to a unit; actuator {} belongs to none", j + 1)));
+                    return Err(loc.error(
+                        "bank.units",
+                        format!("every actuator must belong to a unit; actuator {} belongs to none", j + 1),
+                    ));
                 }
                 FailureUnits::new(out)
             }
@@ -789,7 +913,12 @@ impl Scenario {
                     if a == 0 || a > m {
                         return Err(loc.error(&p("actuator"), format!("expected an actuator number 1..={m}, got {a}")));
                     }
-                    (0..units.len()).find(|&u| units.actuators(u) == [a - 1]).ok_or_else(|| loc.error(&p("actuator"), format!("actuator {a} belongs to a unit of several actuators; name the unit with `unit`")))?
+                    (0..units.len()).find(|&u| units.actuators(u) == [a - 1]).ok_or_else(|| {
+                        loc.error(
+                            &p("actuator"),
+                            format!("actuator {a} belongs to a unit of several actuators; name the unit with `unit`"),
+                        )
+                    })?
                 }
                 (None, Some(u)) => {
                     if u == 0 || u > units.len() {
@@ -809,30 +938,56 @@ impl Scenario {
             }
             let signal = match fs.signal {
                 SignalSpec::Complete {} => FailureSignal::complete(),
-                SignalSpec::Constant { value } => FailureSignal { terms: vec![(Basis::Constant, check_finite(&loc, &p("signal.value"), value)?)] },
+                SignalSpec::Constant { value } => FailureSignal {
+                    terms: vec![(Basis::Constant, check_finite(&loc, &p("signal.value"), value)?)],
+                },
                 SignalSpec::Sinusoid { amplitude, omega, phase } => {
                     check_finite(&loc, &p("signal.omega"), omega)?;
                     check_finite(&loc, &p("signal.phase"), phase)?;
-                    FailureSignal { terms: vec![(Basis::Sinusoid { omega, phase }, check_finite(&loc, &p("signal.amplitude"), amplitude)?)] }
+                    FailureSignal {
+                        terms: vec![(
+                            Basis::Sinusoid { omega, phase },
+                            check_finite(&loc, &p("signal.amplitude"), amplitude)?,
+                        )],
+                    }
                 }
                 SignalSpec::Square { amplitude, period, start } => {
                     check_positive(&loc, &p("signal.period"), period)?;
                     let start = check_finite(&loc, &p("signal.start"), start.unwrap_or(fs.start))?;
-                    FailureSignal { terms: vec![(Basis::Square { period, start }, check_finite(&loc, &p("signal.amplitude"), amplitude)?)] }
+                    FailureSignal {
+                        terms: vec![(
+                            Basis::Square { period, start },
+                            check_finite(&loc, &p("signal.amplitude"), amplitude)?,
+                        )],
+                    }
                 }
             };
-            let ev = FailureEvent { unit, start: fs.start, end: fs.end, signal };
+            let ev = FailureEvent {
+                unit,
+                start: fs.start,
+                end: fs.end,
+                signal,
+            };
             for (k, other) in events.iter().enumerate() {
                 let o: &FailureEvent = other;
                 let overlap = o.unit == ev.unit && ev.start < o.end.unwrap_or(f64::INFINITY) && o.start < ev.end.unwrap_or(f64::INFINITY);
                 if overlap {
                     let until = o.end.map_or("the end".to_string(), |e| format!("{e} s"));
-                    return Err(loc.error(&p("start"), format!("overlaps failure[{k}] of the same unit ({} s to {until}); expected the failures of one unit not to overlap", o.start)));
+                    return Err(loc.error(
+                        &p("start"),
+                        format!(
+                            "overlaps failure[{k}] of the same unit ({} s to {until}); expected the failures of one unit not to overlap",
+                            o.start
+                        ),
+                    ));
                 }
             }
             events.push(ev);
         }
-        let schedule = FailureSchedule { units: units.clone(), events };
+        let schedule = FailureSchedule {
+            units: units.clone(),
+            events,
+        };
         // --- bank
         let spec = match (&f.bank.patterns, f.bank.up_to) {
             (Some(list), None) => {
@@ -844,7 +999,10 @@ impl Scenario {
                     let mut s = Vec::new();
                     for (k, &u) in set.iter().enumerate() {
                         if u == 0 || u > units.len() {
-                            return Err(loc.error(&format!("bank.patterns[{i}][{k}]"), format!("expected a unit number 1..={}, got {u}", units.len())));
+                            return Err(loc.error(
+                                &format!("bank.patterns[{i}][{k}]"),
+                                format!("expected a unit number 1..={}, got {u}", units.len()),
+                            ));
                         }
                         s.push(u - 1);
                     }
@@ -857,7 +1015,10 @@ impl Scenario {
                         o.dedup();
                         o == sorted
                     }) {
-                        return Err(loc.error(&format!("bank.patterns[{i}]"), format!("expected distinct patterns; this one repeats bank.patterns[{k}]")));
+                        return Err(loc.error(
+                            &format!("bank.patterns[{i}]"),
+                            format!("expected distinct patterns; this one repeats bank.patterns[{k}]"),
+                        ));
                     }
                     sets.push(s);
                 }
@@ -869,16 +1030,24 @@ impl Scenario {
                 }
                 PatternSpec::UpTo(k)
             }
-            _ => return Err(loc.error("bank", "expected exactly one of `patterns` (explicit list) or `up_to` (all sets of up to k units)")),
+            _ => {
+                return Err(loc.error(
+                    "bank",
+                    "expected exactly one of `patterns` (explicit list) or `up_to` (all sets of up to k units)",
+                ))
+            }
         };
         let b0 = input_matrix_at(plant.as_ref(), &x0);
         let listed: Vec<Vec<usize>> = match &spec {
-            PatternSpec::Explicit(s) => s.iter().map(|v| {
-                let mut v = v.clone();
-                v.sort_unstable();
-                v.dedup();
-                v
-            }).collect(),
+            PatternSpec::Explicit(s) => s
+                .iter()
+                .map(|v| {
+                    let mut v = v.clone();
+                    v.sort_unstable();
+                    v.dedup();
+                    v
+                })
+                .collect(),
             PatternSpec::UpTo(_) => Vec::new(),
         };
         let (patterns, left_out) = build_patterns(&spec, &units, &b0);
@@ -891,10 +1060,21 @@ impl Scenario {
         let (family, p) = match c.family {
             FamilyName::Backstepping => {
                 if plant.as_backstepping().is_none() {
-                    return Err(loc.error("controller.family", format!("system {} has no backstepping form; expected \"slotine_li\"", plant.name())));
+                    return Err(loc.error(
+                        "controller.family",
+                        format!("system {} has no backstepping form; expected \"slotine_li\"", plant.name()),
+                    ));
                 }
-                let c1 = check_positive(&loc, "controller.c1", c.c1.ok_or_else(|| loc.error("controller", "backstepping needs `c1`"))?)?;
-                let c2 = check_positive(&loc, "controller.c2", c.c2.ok_or_else(|| loc.error("controller", "backstepping needs `c2`"))?)?;
+                let c1 = check_positive(
+                    &loc,
+                    "controller.c1",
+                    c.c1.ok_or_else(|| loc.error("controller", "backstepping needs `c1`"))?,
+                )?;
+                let c2 = check_positive(
+                    &loc,
+                    "controller.c2",
+                    c.c2.ok_or_else(|| loc.error("controller", "backstepping needs `c2`"))?,
+                )?;
                 for k in ["lambda", "kd", "theta_box", "theta_init", "gamma_theta"] {
                     let present = match k {
                         "lambda" => c.lambda.is_some(),
@@ -904,22 +1084,33 @@ impl Scenario {
                         _ => c.gamma_theta.is_some(),
                     };
                     if present {
-                        return Err(loc.error(&format!("controller.{k}"), "not used by the backstepping family (parameters are known); remove it"));
+                        return Err(loc.error(
+                            &format!("controller.{k}"),
+                            "not used by the backstepping family (parameters are known); remove it",
+                        ));
                     }
                 }
                 (Family::Backstepping(Backstepping::new(n, c1, c2)), 0)
             }
             FamilyName::SlotineLi => {
                 let Some(model) = plant.as_lagrangian() else {
-                    return Err(loc.error("controller.family", format!("system {} has no linear parameterization; expected \"backstepping\"", plant.name())));
+                    return Err(loc.error(
+                        "controller.family",
+                        format!("system {} has no linear parameterization; expected \"backstepping\"", plant.name()),
+                    ));
                 };
                 for k in ["c1", "c2"] {
                     if (k == "c1" && c.c1.is_some()) || (k == "c2" && c.c2.is_some()) {
                         return Err(loc.error(&format!("controller.{k}"), "not used by the slotine_li family; remove it"));
                     }
                 }
-                let lambda = c.lambda.clone().ok_or_else(|| loc.error("controller", "slotine_li needs `lambda` (diagonal of Λ)"))?;
-                let kd = c.kd.clone().ok_or_else(|| loc.error("controller", "slotine_li needs `kd` (diagonal of K_d)"))?;
+                let lambda = c
+                    .lambda
+                    .clone()
+                    .ok_or_else(|| loc.error("controller", "slotine_li needs `lambda` (diagonal of Λ)"))?;
+                let kd =
+                    c.kd.clone()
+                        .ok_or_else(|| loc.error("controller", "slotine_li needs `kd` (diagonal of K_d)"))?;
                 check_len(&loc, "controller.lambda", &lambda, n, "one per output")?;
                 check_len(&loc, "controller.kd", &kd, n, "one per output")?;
                 for i in 0..n {
@@ -931,20 +1122,47 @@ impl Scenario {
         };
         check_positive(&loc, "controller.gamma_chi", c.gamma_chi)?;
         check_positive(&loc, "controller.gamma_rho", c.gamma_rho)?;
-        let gamma_theta = if p > 0 { check_positive(&loc, "controller.gamma_theta", c.gamma_theta.ok_or_else(|| loc.error("controller", "slotine_li needs `gamma_theta`"))?)? } else { 0.0 };
+        let gamma_theta = if p > 0 {
+            check_positive(
+                &loc,
+                "controller.gamma_theta",
+                c.gamma_theta
+                    .ok_or_else(|| loc.error("controller", "slotine_li needs `gamma_theta`"))?,
+            )?
+        } else {
+            0.0
+        };
         let theta_box: Vec<(f64, f64)> = if p > 0 {
-            let tb = c.theta_box.clone().ok_or_else(|| loc.error("controller", format!("slotine_li needs `theta_box`: {p} intervals [lower, upper] for the unknown parameters")))?;
+            let tb = c.theta_box.clone().ok_or_else(|| {
+                loc.error(
+                    "controller",
+                    format!("slotine_li needs `theta_box`: {p} intervals [lower, upper] for the unknown parameters"),
+                )
+            })?;
             check_len(&loc, "controller.theta_box", &tb, p, "one interval per unknown parameter")?;
-            tb.iter().enumerate().map(|(i, b)| check_box(&loc, &format!("controller.theta_box[{i}]"), *b)).collect::<Result<_, _>>()?
+            tb.iter()
+                .enumerate()
+                .map(|(i, b)| check_box(&loc, &format!("controller.theta_box[{i}]"), *b))
+                .collect::<Result<_, _>>()?
         } else {
             Vec::new()
         };
         let theta_init = if p > 0 {
-            let ti = c.theta_init.clone().ok_or_else(|| loc.error("controller", "slotine_li needs `theta_init`"))?;
+            let ti = c
+                .theta_init
+                .clone()
+                .ok_or_else(|| loc.error("controller", "slotine_li needs `theta_init`"))?;
             check_len(&loc, "controller.theta_init", &ti, p, "one per unknown parameter")?;
             for (i, (&v, &(lo, hi))) in ti.iter().zip(theta_box.iter()).enumerate() {
                 if !(v >= lo.min(0.0) && v <= hi.max(0.0)) {
-                    return Err(loc.error(&format!("controller.theta_init[{i}]"), format!("expected a value inside the estimate box [{}, {}] (theta_box widened to contain 0)", lo.min(0.0), hi.max(0.0))));
+                    return Err(loc.error(
+                        &format!("controller.theta_init[{i}]"),
+                        format!(
+                            "expected a value inside the estimate box [{}, {}] (theta_box widened to contain 0)",
+                            lo.min(0.0),
+                            hi.max(0.0)
+                        ),
+                    ));
                 }
             }
             ti
@@ -969,11 +1187,20 @@ impl Scenario {
             BoxSpec::One(b) => vec![check_box(&loc, "controller.rho_box", *b)?; nb],
             BoxSpec::Each(list) => {
                 check_len(&loc, "controller.rho_box", list, nb, "one interval per basis function")?;
-                list.iter().enumerate().map(|(i, b)| check_box(&loc, &format!("controller.rho_box[{i}]"), *b)).collect::<Result<_, _>>()?
+                list.iter()
+                    .enumerate()
+                    .map(|(i, b)| check_box(&loc, &format!("controller.rho_box[{i}]"), *b))
+                    .collect::<Result<_, _>>()?
             }
         };
-        if rho_each.iter().any(|&(lo, hi)| !(c.rho_init >= lo.min(0.0) && c.rho_init <= hi.max(0.0))) {
-            return Err(loc.error("controller.rho_init", "expected a value inside every rho box (widened to contain 0)"));
+        if rho_each
+            .iter()
+            .any(|&(lo, hi)| !(c.rho_init >= lo.min(0.0) && c.rho_init <= hi.max(0.0)))
+        {
+            return Err(loc.error(
+                "controller.rho_init",
+                "expected a value inside every rho box (widened to contain 0)",
+            ));
         }
         let chi_init: Vec<f64> = match &c.chi_init {
             ScalarOrList::Scalar(v) => vec![*v; patterns.len()],
@@ -983,7 +1210,10 @@ impl Scenario {
                 if listed.is_empty() {
                     list.clone()
                 } else {
-                    patterns.iter().map(|pat| list[listed.iter().position(|s| *s == pat.failed_units).expect("listed")]).collect()
+                    patterns
+                        .iter()
+                        .map(|pat| list[listed.iter().position(|s| *s == pat.failed_units).expect("listed")])
+                        .collect()
                 }
             }
         };
@@ -1027,10 +1257,17 @@ impl Scenario {
                 return Err(loc.error(&format!("limits.upper[{j}]"), format!("expected upper > lower ({})", lower[j])));
             }
             if !(rate[j] > 0.0) {
-                return Err(loc.error(&format!("limits.rate[{j}]"), format!("expected a positive rate limit, got {}", rate[j])));
+                return Err(loc.error(
+                    &format!("limits.rate[{j}]"),
+                    format!("expected a positive rate limit, got {}", rate[j]),
+                ));
             }
         }
-        let limits = ActuatorLimits { lower: lower.clone(), upper: upper.clone(), rate: rate.clone() };
+        let limits = ActuatorLimits {
+            lower: lower.clone(),
+            upper: upper.clone(),
+            rate: rate.clone(),
+        };
         // --- allocation
         let a = &f.allocation;
         let weights = a.weights.clone().unwrap_or_else(|| vec![1.0; m]);
@@ -1043,24 +1280,46 @@ impl Scenario {
         for (i, &v) in preferred.iter().enumerate() {
             check_finite(&loc, &format!("allocation.preferred[{i}]"), v)?;
         }
-        let slack_weight = check_positive(&loc, "allocation.slack_weight", a.slack_weight.unwrap_or(QpSettings::default().slack_weight))?;
+        let slack_weight = check_positive(
+            &loc,
+            "allocation.slack_weight",
+            a.slack_weight.unwrap_or(QpSettings::default().slack_weight),
+        )?;
         let solver = ov.solver.unwrap_or(a.solver);
         // Fixed rules: one per listed pattern (or pinv for all when absent).
         let rules: Vec<FixedRuleSpec> = match &a.fixed {
             None => vec![FixedRuleSpec::Pinv; patterns.len()],
             Some(list) => {
                 if listed.is_empty() {
-                    return Err(loc.error("allocation.fixed", "per-pattern rules need an explicit `bank.patterns` list (with `up_to`, omit `fixed` to use pinv)"));
+                    return Err(loc.error(
+                        "allocation.fixed",
+                        "per-pattern rules need an explicit `bank.patterns` list (with `up_to`, omit `fixed` to use pinv)",
+                    ));
                 }
-                check_len(&loc, "allocation.fixed", list, listed.len(), "one rule per pattern in bank.patterns")?;
+                check_len(
+                    &loc,
+                    "allocation.fixed",
+                    list,
+                    listed.len(),
+                    "one rule per pattern in bank.patterns",
+                )?;
                 let mut out = Vec::new();
                 for pat in &patterns {
-                    let i = listed.iter().position(|s| *s == pat.failed_units).expect("admissible patterns come from the list");
+                    let i = listed
+                        .iter()
+                        .position(|s| *s == pat.failed_units)
+                        .expect("admissible patterns come from the list");
                     let conv = |a: usize, path: String| -> Result<usize, ScenarioError> {
                         if a == 0 || a > m {
                             Err(loc.error(&path, format!("expected an actuator number 1..={m}, got {a}")))
                         } else if pat.failed.contains(&(a - 1)) {
-                            Err(loc.error(&path, format!("actuator {a} has failed in pattern {}; a rule may only use healthy actuators", pat.name)))
+                            Err(loc.error(
+                                &path,
+                                format!(
+                                    "actuator {a} has failed in pattern {}; a rule may only use healthy actuators",
+                                    pat.name
+                                ),
+                            ))
                         } else {
                             Ok(a - 1)
                         }
@@ -1069,9 +1328,18 @@ impl Scenario {
                         FixedRuleFile::Pinv {} => FixedRuleSpec::Pinv,
                         FixedRuleFile::Select { actuators } => {
                             if actuators.len() < n {
-                                return Err(loc.error(&format!("allocation.fixed[{i}].actuators"), format!("expected at least {n} actuators")));
+                                return Err(loc.error(
+                                    &format!("allocation.fixed[{i}].actuators"),
+                                    format!("expected at least {n} actuators"),
+                                ));
                             }
-                            FixedRuleSpec::Select(actuators.iter().enumerate().map(|(k, &a)| conv(a, format!("allocation.fixed[{i}].actuators[{k}]"))).collect::<Result<_, _>>()?)
+                            FixedRuleSpec::Select(
+                                actuators
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(k, &a)| conv(a, format!("allocation.fixed[{i}].actuators[{k}]")))
+                                    .collect::<Result<_, _>>()?,
+                            )
                         }
                         FixedRuleFile::Share { groups } => {
                             if groups.len() < n {
@@ -1081,7 +1349,12 @@ impl Scenario {
                                 groups
                                     .iter()
                                     .enumerate()
-                                    .map(|(g, grp)| grp.iter().enumerate().map(|(k, &a)| conv(a, format!("allocation.fixed[{i}].groups[{g}][{k}]"))).collect::<Result<Vec<_>, _>>())
+                                    .map(|(g, grp)| {
+                                        grp.iter()
+                                            .enumerate()
+                                            .map(|(k, &a)| conv(a, format!("allocation.fixed[{i}].groups[{g}][{k}]")))
+                                            .collect::<Result<Vec<_>, _>>()
+                                    })
                                     .collect::<Result<_, _>>()?,
                             )
                         }
@@ -1091,21 +1364,35 @@ impl Scenario {
             }
         };
         let setup = match mode {
-            AllocationMode::Fixed => AllocationSetup::Fixed { rules, weights: weights.clone() },
+            AllocationMode::Fixed => AllocationSetup::Fixed {
+                rules,
+                weights: weights.clone(),
+            },
             AllocationMode::Qp => AllocationSetup::Qp {
                 weights: weights.clone(),
                 preferred,
                 lower: lower.clone(),
                 upper: upper.clone(),
                 rate: rate.clone(),
-                settings: QpSettings { slack_weight, force_solver: solver == SolverChoice::Clarabel, ..QpSettings::default() },
+                settings: QpSettings {
+                    slack_weight,
+                    force_solver: solver == SolverChoice::Clarabel,
+                    ..QpSettings::default()
+                },
                 rows: match a.qp_rows {
                     QpRowsChoice::Solution => QpRows::Solution,
                     QpRowsChoice::LocalMap => QpRows::LocalMap,
                 },
             },
         };
-        let pattern_infos: Vec<PatternInfo> = patterns.iter().map(|p: &Pattern| PatternInfo { name: p.name.clone(), healthy: p.healthy.clone(), failed: p.failed.clone() }).collect();
+        let pattern_infos: Vec<PatternInfo> = patterns
+            .iter()
+            .map(|p: &Pattern| PatternInfo {
+                name: p.name.clone(),
+                healthy: p.healthy.clone(),
+                failed: p.failed.clone(),
+            })
+            .collect();
         // A fixed rule that is singular at the initial state is a scenario error, not a runtime one.
         if let AllocationSetup::Fixed { rules, weights } = &setup {
             for (i, (pat, rule)) in patterns.iter().zip(rules.iter()).enumerate() {
@@ -1113,7 +1400,11 @@ impl Scenario {
                 let bh = b0.select_columns(pat.healthy.iter());
                 let mut map = afc_allocation::LocalMap::zeros(pat.healthy.len(), n);
                 if let Err(e) = alloc.map_into(&bh, &mut map) {
-                    let path = if listed.is_empty() { "allocation.fixed".to_string() } else { format!("allocation.fixed[{i}]") };
+                    let path = if listed.is_empty() {
+                        "allocation.fixed".to_string()
+                    } else {
+                        format!("allocation.fixed[{i}]")
+                    };
                     return Err(loc.error(&path, format!("pattern {}: {e}", pat.name)));
                 }
             }
@@ -1123,11 +1414,21 @@ impl Scenario {
         for ev in &schedule.events {
             let acts = units.actuators(ev.unit);
             if !bank.patterns().any(|p| acts.iter().all(|a| p.failed.contains(a))) {
-                left_out.push(format!("note: the failure of {} is not among the bank's patterns; the controller has no compensator for it", acts.iter().map(|a| format!("u{}", a + 1)).collect::<Vec<_>>().join("+")));
+                left_out.push(format!(
+                    "note: the failure of {} is not among the bank's patterns; the controller has no compensator for it",
+                    acts.iter().map(|a| format!("u{}", a + 1)).collect::<Vec<_>>().join("+")
+                ));
             }
         }
         let boxes = bank.estimate_boxes();
-        let metrics = MetricsRecorder::new(schedule.event_times(sim.duration), sim.duration, lower.clone(), upper.clone(), boxes.theta, boxes.rho);
+        let metrics = MetricsRecorder::new(
+            schedule.event_times(sim.duration),
+            sim.duration,
+            lower.clone(),
+            upper.clone(),
+            boxes.theta,
+            boxes.rho,
+        );
         let mut parameters = vec![
             ("allocation".to_string(), mode.name().to_string()),
             ("solver".to_string(), format!("{solver:?}").to_lowercase()),
@@ -1153,7 +1454,22 @@ impl Scenario {
             duration: sim.duration,
             parameters,
         };
-        let simulation = Simulation { plant, family, bank, reference, schedule, limits, timing, x0 };
-        Ok(Built { simulation, info, metrics, patterns_left_out: left_out, record_period: f.output.record_period })
+        let simulation = Simulation {
+            plant,
+            family,
+            bank,
+            reference,
+            schedule,
+            limits,
+            timing,
+            x0,
+        };
+        Ok(Built {
+            simulation,
+            info,
+            metrics,
+            patterns_left_out: left_out,
+            record_period: f.output.record_period,
+        })
     }
 }

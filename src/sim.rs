@@ -27,10 +27,18 @@ pub struct ActuatorLimits {
 
 impl ActuatorLimits {
     pub fn none(m: usize) -> Self {
-        Self { lower: vec![f64::NEG_INFINITY; m], upper: vec![f64::INFINITY; m], rate: vec![f64::INFINITY; m] }
+        Self {
+            lower: vec![f64::NEG_INFINITY; m],
+            upper: vec![f64::INFINITY; m],
+            rate: vec![f64::INFINITY; m],
+        }
     }
     pub fn any(&self) -> bool {
-        self.lower.iter().chain(self.upper.iter()).chain(self.rate.iter()).any(|x| x.is_finite())
+        self.lower
+            .iter()
+            .chain(self.upper.iter())
+            .chain(self.rate.iter())
+            .any(|x| x.is_finite())
     }
 }
 
@@ -136,8 +144,20 @@ impl Simulation {
             self.schedule.state_at(t, &mut w.failed, &mut w.fvalue);
             self.plant.output(&w.x, &mut w.y);
             match &mut self.family {
-                Family::Backstepping(bs) => bs.signals(self.plant.as_backstepping().expect("checked at load"), &w.x, &self.reference, t, &mut sig),
-                Family::SlotineLi(sl) => sl.signals(self.plant.as_lagrangian().expect("checked at load"), &w.x, &self.reference, t, &mut sig),
+                Family::Backstepping(bs) => bs.signals(
+                    self.plant.as_backstepping().expect("checked at load"),
+                    &w.x,
+                    &self.reference,
+                    t,
+                    &mut sig,
+                ),
+                Family::SlotineLi(sl) => sl.signals(
+                    self.plant.as_lagrangian().expect("checked at load"),
+                    &w.x,
+                    &self.reference,
+                    t,
+                    &mut sig,
+                ),
             }
             let stats = self.bank.command(t, &sig, &mut w.tau_c).map_err(|e| format!("t = {t:.3} s: {e}"))?;
             if w.tau_c.iter().any(|v| !v.is_finite()) {
@@ -220,7 +240,11 @@ impl Simulation {
         for r in recorders.iter_mut() {
             r.finish().map_err(|e| e.to_string())?;
         }
-        Ok(RunOutcome { steps, final_state: w.x, wall_time_s: started.elapsed().as_secs_f64() })
+        Ok(RunOutcome {
+            steps,
+            final_state: w.x,
+            wall_time_s: started.elapsed().as_secs_f64(),
+        })
     }
 
     /// RK4 stage `which` (1–4) at time `ts`: forms the stage state from the previous stage's

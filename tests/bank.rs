@@ -4,7 +4,7 @@
 
 use crate::common::scenario;
 use afc::control::{Family, FamilySignals};
-use afc::record::{Recorder, RecordError, RunInfo, StepView};
+use afc::record::{RecordError, Recorder, RunInfo, StepView};
 use afc::scenario::{AllocationMode, Overrides, Scenario};
 use afc::sim::Simulation;
 use nalgebra::{DMatrix, DVector};
@@ -22,7 +22,11 @@ fn signals(sim: &mut Simulation, x: &DVector<f64>, t: f64) -> FamilySignals {
 }
 
 fn build(sc: &Scenario, mode: AllocationMode) -> afc::scenario::Built {
-    sc.build(Overrides { allocation: Some(mode), solver: None }).unwrap()
+    sc.build(Overrides {
+        allocation: Some(mode),
+        solver: None,
+    })
+    .unwrap()
 }
 
 /// With every estimate at its nominal value for the true pattern, `B τ = w₀ + Yθ*` exactly,
@@ -34,14 +38,19 @@ fn nominal_estimates_deliver_the_desired_force() {
             let sc = scenario(name, &[]);
             let mut built = build(&sc, mode);
             let sim = &mut built.simulation;
-            let theta_star: Vec<f64> = sim.plant.as_lagrangian().map_or(Vec::new(), |l| l.true_params().iter().copied().collect());
+            let theta_star: Vec<f64> = sim
+                .plant
+                .as_lagrangian()
+                .map_or(Vec::new(), |l| l.true_params().iter().copied().collect());
             let m = sim.plant.n_actuators();
             let patterns: Vec<_> = sim.bank.patterns().cloned().collect();
             let x = sim.x0.clone() + DVector::from_fn(sim.x0.len(), |i, _| 0.05 * (i as f64 + 1.0).sin());
             for (i, pat) in patterns.iter().enumerate() {
                 // failure values of the basis (constant, and for ch4 a sine term)
                 let nb = sim.bank.dims().3;
-                let rho_star: Vec<Vec<f64>> = (0..m).map(|j| (0..nb).map(|b| 7.0 + 3.0 * j as f64 - 2.0 * b as f64).collect()).collect();
+                let rho_star: Vec<Vec<f64>> = (0..m)
+                    .map(|j| (0..nb).map(|b| 7.0 + 3.0 * j as f64 - 2.0 * b as f64).collect())
+                    .collect();
                 sim.bank.set_nominal_estimates(i, &theta_star, &rho_star);
                 let t = 3.7;
                 let sig = signals(sim, &x, t);
@@ -103,13 +112,31 @@ fn without_limits_fixed_pinv_and_qp_give_the_same_trajectory() {
                 ("{ rule = \"select\", actuators = [2, 3] },\n  { rule = \"select\", actuators = [2, 3] },\n  { rule = \"select\", actuators = [1, 3] },", "{ rule = \"pinv\" }, { rule = \"pinv\" }, { rule = \"pinv\" },"),
             ],
         );
-        let fixed = trajectory(&sc, Overrides { allocation: Some(AllocationMode::Fixed), solver: None });
-        let qp = trajectory(&sc, Overrides { allocation: Some(AllocationMode::Qp), solver: None });
+        let fixed = trajectory(
+            &sc,
+            Overrides {
+                allocation: Some(AllocationMode::Fixed),
+                solver: None,
+            },
+        );
+        let qp = trajectory(
+            &sc,
+            Overrides {
+                allocation: Some(AllocationMode::Qp),
+                solver: None,
+            },
+        );
         assert_eq!(fixed.len(), qp.len());
         let worst = fixed.iter().zip(&qp).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         assert!(worst <= 1e-9, "{name}: fixed pinv and QP differ by {worst:e}");
         // and the runs are not trivial: pinv is not the thesis's select, so they differ from it
-        let select = trajectory(&scenario(name, &[]), Overrides { allocation: Some(AllocationMode::Fixed), solver: None });
+        let select = trajectory(
+            &scenario(name, &[]),
+            Overrides {
+                allocation: Some(AllocationMode::Fixed),
+                solver: None,
+            },
+        );
         let diff = fixed.iter().zip(&select).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         assert!(diff > 1e-3, "{name}: pinv and select runs should differ");
     }
@@ -125,7 +152,10 @@ fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_fail
     let n = sim.plant.n_outputs();
     let m = sim.plant.n_actuators();
     let sd = sim.plant.state_dim();
-    let theta_star: Vec<f64> = sim.plant.as_lagrangian().map_or(Vec::new(), |l| l.true_params().iter().copied().collect());
+    let theta_star: Vec<f64> = sim
+        .plant
+        .as_lagrangian()
+        .map_or(Vec::new(), |l| l.true_params().iter().copied().collect());
     let patterns: Vec<_> = sim.bank.patterns().cloned().collect();
     let truth_idx = patterns.iter().position(|p| p.name == truth).unwrap();
     let failed_true = patterns[truth_idx].failed.clone();
@@ -163,7 +193,8 @@ fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_fail
                 }
                 let per_row = pat.failed.len() * nb;
                 for idx in 0..per_row {
-                    v += (rho[r * per_row + idx] - chi_star * if idx % nb == 0 { rho_star_failed } else { 0.0 }).powi(2) / (2.0 * cfg.gamma_rho);
+                    v += (rho[r * per_row + idx] - chi_star * if idx % nb == 0 { rho_star_failed } else { 0.0 }).powi(2)
+                        / (2.0 * cfg.gamma_rho);
                 }
             }
         }
@@ -184,7 +215,12 @@ fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_fail
             v0 = v;
         }
         v_last = v;
-        dissipated += ts * if is_sl { (0..n).map(|i| kd[i] * sig.e_a[i] * sig.e_a[i]).sum::<f64>() } else { c1 * sig.tracking_error.norm_squared() + c2 * sig.e_a.norm_squared() };
+        dissipated += ts
+            * if is_sl {
+                (0..n).map(|i| kd[i] * sig.e_a[i] * sig.e_a[i]).sum::<f64>()
+            } else {
+                c1 * sig.tracking_error.norm_squared() + c2 * sig.e_a.norm_squared()
+            };
         sim.bank.command(t, &sig, &mut tau).unwrap();
         for &j in &failed_true {
             tau[j] = rho_star_failed;
@@ -198,21 +234,52 @@ fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_fail
         x += (&k1 + &k2 * 2.0 + &k3 * 2.0 + &k4) * (ts / 6.0);
     }
     let budget = v0 - v_last - dissipated;
-    assert!(v0 > 1.0 && dissipated > 1.0, "{name}: the run must start away from the equilibrium (V0 = {v0}, dissipated {dissipated})");
-    assert!(budget > -1e-2 * v0, "{name} ({truth}): V(T) − V(0) + ∫dissipation = {:e} > 0 (V0 = {v0:e})", -budget);
+    assert!(
+        v0 > 1.0 && dissipated > 1.0,
+        "{name}: the run must start away from the equilibrium (V0 = {v0}, dissipated {dissipated})"
+    );
+    assert!(
+        budget > -1e-2 * v0,
+        "{name} ({truth}): V(T) − V(0) + ∫dissipation = {:e} > 0 (V0 = {v0:e})",
+        -budget
+    );
 }
 
 #[test]
 fn lyapunov_function_decreases_slotine_li_no_failure() {
-    lyapunov_check("ch6_lock_in_place", &[("start = 50.0\nend = 100.0", "start = 190.0\nend = 195.0"), ("start = 150.0", "start = 196.0")], "none", 0.0);
+    lyapunov_check(
+        "ch6_lock_in_place",
+        &[
+            ("start = 50.0\nend = 100.0", "start = 190.0\nend = 195.0"),
+            ("start = 150.0", "start = 196.0"),
+        ],
+        "none",
+        0.0,
+    );
 }
 
 #[test]
 fn lyapunov_function_decreases_slotine_li_tau1_locked() {
-    lyapunov_check("ch6_lock_in_place", &[("start = 50.0\nend = 100.0", "start = 0.0\nend = 195.0"), ("start = 150.0", "start = 196.0")], "u1", 20.0);
+    lyapunov_check(
+        "ch6_lock_in_place",
+        &[
+            ("start = 50.0\nend = 100.0", "start = 0.0\nend = 195.0"),
+            ("start = 150.0", "start = 196.0"),
+        ],
+        "u1",
+        20.0,
+    );
 }
 
 #[test]
 fn lyapunov_function_decreases_backstepping_u2_locked() {
-    lyapunov_check("ch4_lock_in_place", &[("start = 50.0\nend = 100.0", "start = 0.0\nend = 195.0"), ("start = 150.0", "start = 196.0")], "u2", 20.0);
+    lyapunov_check(
+        "ch4_lock_in_place",
+        &[
+            ("start = 50.0\nend = 100.0", "start = 0.0\nend = 195.0"),
+            ("start = 150.0", "start = 196.0"),
+        ],
+        "u2",
+        20.0,
+    );
 }

@@ -47,9 +47,7 @@ impl Drop for TempDir {
 /// Names of the entries of `dir` (empty if it does not exist), sorted.
 fn entries(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = match std::fs::read_dir(dir) {
-        Ok(rd) => rd
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect(),
+        Ok(rd) => rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect(),
         Err(_) => Vec::new(),
     };
     v.sort();
@@ -87,10 +85,7 @@ fn edited(old: &str, new: &str) -> String {
 enum At {
     /// the line containing `line` (exactly once in the edited text), the column where `col`
     /// first appears in that line
-    Text {
-        line: &'static str,
-        col: &'static str,
-    },
+    Text { line: &'static str, col: &'static str },
     /// the document itself (a missing top-level table): 1:1
     Document,
 }
@@ -115,9 +110,7 @@ fn expected_position(text: &str, at: &At) -> (usize, usize) {
             let offset = text.find(line).unwrap();
             let line_no = text[..offset].matches('\n').count() + 1;
             let whole = text.lines().nth(line_no - 1).unwrap();
-            let byte = whole
-                .find(col)
-                .unwrap_or_else(|| panic!("`{col}` not in line {line_no}: {whole}"));
+            let byte = whole.find(col).unwrap_or_else(|| panic!("`{col}` not in line {line_no}: {whole}"));
             (line_no, whole[..byte].chars().count() + 1)
         }
     }
@@ -125,10 +118,7 @@ fn expected_position(text: &str, at: &At) -> (usize, usize) {
 
 fn assert_no_panic(stderr: &str) {
     for needle in ["panicked", "RUST_BACKTRACE", "stack backtrace"] {
-        assert!(
-            !stderr.contains(needle),
-            "panic output in stderr:\n{stderr}"
-        );
+        assert!(!stderr.contains(needle), "panic output in stderr:\n{stderr}");
     }
 }
 
@@ -140,12 +130,7 @@ fn check_bad(test: &str, bad: Bad) {
     let file = dir.write("scenario.toml", &scenario_text);
     let out = dir.path("out");
     std::fs::create_dir(&out).unwrap();
-    let o = afc(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = afc(&["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let stderr = text(&o.stderr);
     assert_no_panic(&stderr);
     assert_eq!(o.status.code(), Some(2), "exit code; stderr:\n{stderr}");
@@ -159,21 +144,11 @@ fn check_bad(test: &str, bad: Bad) {
         "expected the error to start with\n  {prefix}\ngot\n  {stderr}"
     );
     for needle in bad.needles {
-        assert!(
-            stderr.contains(needle),
-            "`{needle}` not in the error:\n  {stderr}"
-        );
+        assert!(stderr.contains(needle), "`{needle}` not in the error:\n  {stderr}");
     }
     assert!(o.stdout.is_empty(), "stdout: {}", text(&o.stdout));
-    assert_eq!(
-        entries(&out),
-        Vec::<String>::new(),
-        "the --out directory must stay empty"
-    );
-    assert_eq!(
-        entries(&dir.0),
-        vec!["out".to_string(), "scenario.toml".to_string()]
-    );
+    assert_eq!(entries(&out), Vec::<String>::new(), "the --out directory must stay empty");
+    assert_eq!(entries(&dir.0), vec!["out".to_string(), "scenario.toml".to_string()]);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -190,12 +165,7 @@ fn bad_unknown_top_level_key() {
                 line: "seed = 42",
                 col: "seed",
             },
-            needles: &[
-                "field `seed`",
-                "unknown field `seed`",
-                "expected one of",
-                "`simulation`",
-            ],
+            needles: &["field `seed`", "unknown field `seed`", "expected one of", "`simulation`"],
         },
     );
 }
@@ -211,12 +181,7 @@ fn bad_unknown_key_in_table() {
                 line: "kdd = [5.0, 5.0]",
                 col: "kdd",
             },
-            needles: &[
-                "field `controller.kdd`",
-                "unknown field `kdd`",
-                "expected one of",
-                "`kd`",
-            ],
+            needles: &["field `controller.kdd`", "unknown field `kdd`", "expected one of", "`kd`"],
         },
     );
 }
@@ -233,12 +198,7 @@ fn bad_unknown_key_in_system() {
                 line: "gg = 1.0",
                 col: "gg",
             },
-            needles: &[
-                "field `system.gg`",
-                "unknown field `gg`",
-                "expected one of",
-                "`m_p`",
-            ],
+            needles: &["field `system.gg`", "unknown field `gg`", "expected one of", "`m_p`"],
         },
     );
 }
@@ -255,11 +215,7 @@ fn bad_unknown_key_in_constant_basis() {
                 line: "omega = 1.0 }]",
                 col: "omega",
             },
-            needles: &[
-                "field `controller.basis[0].omega`",
-                "unknown field `omega`",
-                "no fields",
-            ],
+            needles: &["field `controller.basis[0].omega`", "unknown field `omega`", "no fields"],
         },
     );
 }
@@ -275,11 +231,7 @@ fn bad_wrong_type() {
                 line: r#"gamma_chi = "0.1""#,
                 col: r#""0.1""#,
             },
-            needles: &[
-                "field `controller.gamma_chi`",
-                "invalid type: string",
-                "expected f64",
-            ],
+            needles: &["field `controller.gamma_chi`", "invalid type: string", "expected f64"],
         },
     );
 }
@@ -327,11 +279,7 @@ fn bad_zero_sample_period() {
                 line: "sample_period = 0",
                 col: "0",
             },
-            needles: &[
-                "field `simulation.sample_period`",
-                "expected a positive",
-                "got 0",
-            ],
+            needles: &["field `simulation.sample_period`", "expected a positive", "got 0"],
         },
     );
 }
@@ -347,10 +295,7 @@ fn bad_sample_period_above_duration() {
                 line: "sample_period = 300.0",
                 col: "300.0",
             },
-            needles: &[
-                "field `simulation.sample_period`",
-                "expected at most the duration (200 s)",
-            ],
+            needles: &["field `simulation.sample_period`", "expected at most the duration (200 s)"],
         },
     );
 }
@@ -407,11 +352,7 @@ fn bad_failure_actuator_out_of_range() {
                 line: "actuator = 4",
                 col: "4",
             },
-            needles: &[
-                "field `failure[1].actuator`",
-                "expected an actuator number 1..=3",
-                "got 4",
-            ],
+            needles: &["field `failure[1].actuator`", "expected an actuator number 1..=3", "got 4"],
         },
     );
 }
@@ -427,11 +368,7 @@ fn bad_failure_end_before_start() {
                 line: "end = 40.0",
                 col: "40.0",
             },
-            needles: &[
-                "field `failure[0].end`",
-                "expected a time after start (50 s)",
-                "got 40",
-            ],
+            needles: &["field `failure[0].end`", "expected a time after start (50 s)", "got 40"],
         },
     );
 }
@@ -447,11 +384,7 @@ fn bad_overlapping_failures() {
                 line: "start = 80.0",
                 col: "80.0",
             },
-            needles: &[
-                "field `failure[1].start`",
-                "overlaps failure[0]",
-                "expected",
-            ],
+            needles: &["field `failure[1].start`", "overlaps failure[0]", "expected"],
         },
     );
 }
@@ -467,11 +400,7 @@ fn bad_chi_init_above_one() {
                 line: "chi_init = 1.5",
                 col: "1.5",
             },
-            needles: &[
-                "field `controller.chi_init",
-                "expected a value in [0, 1]",
-                "got 1.5",
-            ],
+            needles: &["field `controller.chi_init", "expected a value in [0, 1]", "got 1.5"],
         },
     );
 }
@@ -524,8 +453,15 @@ fn bad_fixed_rule_selects_failed_actuator() {
             // the second rule belongs to pattern [1] (u1 failed)
             old: "  { rule = \"select\", actuators = [2, 3] },\n  { rule = \"select\", actuators = [1, 3] },",
             new: "  { rule = \"select\", actuators = [1, 3] }, # u1 failed\n  { rule = \"select\", actuators = [1, 3] },",
-            at: At::Text { line: "# u1 failed", col: "1, 3]" },
-            needles: &["field `allocation.fixed[1].actuators[0]`", "actuator 1 has failed in pattern u1", "healthy actuators"],
+            at: At::Text {
+                line: "# u1 failed",
+                col: "1, 3]",
+            },
+            needles: &[
+                "field `allocation.fixed[1].actuators[0]`",
+                "actuator 1 has failed in pattern u1",
+                "healthy actuators",
+            ],
         },
     );
 }
@@ -561,11 +497,7 @@ fn bad_pattern_names_unit_7() {
                 line: "patterns = [[], [1], [7]]",
                 col: "7",
             },
-            needles: &[
-                "field `bank.patterns[2][0]`",
-                "expected a unit number 1..=3",
-                "got 7",
-            ],
+            needles: &["field `bank.patterns[2][0]`", "expected a unit number 1..=3", "got 7"],
         },
     );
 }
@@ -581,11 +513,7 @@ fn bad_duplicate_pattern() {
                 line: "patterns = [[], [1], [1]]",
                 col: "[1]]",
             },
-            needles: &[
-                "field `bank.patterns[2]`",
-                "expected distinct patterns",
-                "repeats bank.patterns[1]",
-            ],
+            needles: &["field `bank.patterns[2]`", "expected distinct patterns", "repeats bank.patterns[1]"],
         },
     );
 }
@@ -628,8 +556,7 @@ fn bad_limits_upper_below_lower() {
         "bad_limits_upper_below_lower",
         Bad {
             old: "[initial]",
-            new:
-                "[limits]\nlower = [-10.0, -10.0, -10.0]\nupper = [10.0, -20.0, 10.0]\n\n[initial]",
+            new: "[limits]\nlower = [-10.0, -10.0, -10.0]\nupper = [10.0, -20.0, 10.0]\n\n[initial]",
             at: At::Text {
                 line: "upper = [10.0, -20.0, 10.0]",
                 col: "-20.0",
@@ -673,29 +600,14 @@ fn bad_nonexistent_scenario_path() {
     let dir = TempDir::new("bad_nonexistent_scenario_path");
     let missing = dir.path("no_such_scenario.toml");
     let out = dir.path("out");
-    let o = afc(&[
-        "run",
-        missing.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = afc(&["run", missing.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let stderr = text(&o.stderr);
     assert_no_panic(&stderr);
     assert_eq!(o.status.code(), Some(2), "stderr:\n{stderr}");
     assert!(stderr.lines().count() == 1, "one line:\n{stderr}");
-    assert!(
-        stderr.starts_with(&format!("error: {}: ", missing.display())),
-        "{stderr}"
-    );
-    assert!(
-        stderr.contains("no such file") && stderr.contains("afc list"),
-        "{stderr}"
-    );
-    assert_eq!(
-        entries(&dir.0),
-        Vec::<String>::new(),
-        "nothing may be written"
-    );
+    assert!(stderr.starts_with(&format!("error: {}: ", missing.display())), "{stderr}");
+    assert!(stderr.contains("no such file") && stderr.contains("afc list"), "{stderr}");
+    assert_eq!(entries(&dir.0), Vec::<String>::new(), "nothing may be written");
 }
 
 #[test]
@@ -705,12 +617,7 @@ fn bad_unreadable_scenario_path() {
     let not_a_file = dir.path("scenario.toml");
     std::fs::create_dir(&not_a_file).unwrap();
     let out = dir.path("out");
-    let o = afc(&[
-        "run",
-        not_a_file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = afc(&["run", not_a_file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let stderr = text(&o.stderr);
     assert_no_panic(&stderr);
     assert_eq!(o.status.code(), Some(2), "stderr:\n{stderr}");
@@ -719,11 +626,7 @@ fn bad_unreadable_scenario_path() {
         stderr.starts_with(&format!("error: {}: cannot read: ", not_a_file.display())),
         "{stderr}"
     );
-    assert_eq!(
-        entries(&dir.0),
-        vec!["scenario.toml".to_string()],
-        "nothing may be written"
-    );
+    assert_eq!(entries(&dir.0), vec!["scenario.toml".to_string()], "nothing may be written");
 }
 
 // ---------------------------------------------------------------------------------------
@@ -753,9 +656,7 @@ fn ok(args: &[&str]) -> String {
 }
 
 fn num(v: &Value, key: &str) -> f64 {
-    v[key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("`{key}` is not a number in {v}"))
+    v[key].as_f64().unwrap_or_else(|| panic!("`{key}` is not a number in {v}"))
 }
 
 fn uint(v: &Value, key: &str) -> u64 {
@@ -770,32 +671,18 @@ fn check_summary(s: &Value, allocation: &str) {
     assert_eq!(s["system"], "platform_ch6");
     assert_eq!(s["allocation"], allocation);
     assert_eq!(uint(s, "steps"), 2000);
-    assert!(
-        (num(s, "sim_time_s") - 2.0).abs() < 1e-9,
-        "{}",
-        s["sim_time_s"]
-    );
+    assert!((num(s, "sim_time_s") - 2.0).abs() < 1e-9, "{}", s["sim_time_s"]);
     assert!(num(s, "wall_time_s") >= 0.0);
     let tr = &s["tracking"];
     for k in ["rms", "peak", "final"] {
         let v = num(tr, k);
         assert!(v.is_finite() && v >= 0.0, "tracking.{k} = {v}");
     }
-    assert!(
-        num(tr, "rms") <= num(tr, "peak") && num(tr, "final") <= num(tr, "peak"),
-        "{tr}"
-    );
+    assert!(num(tr, "rms") <= num(tr, "peak") && num(tr, "final") <= num(tr, "peak"), "{tr}");
     let segs = s["segments"].as_array().expect("segments is an array");
-    let bounds: Vec<(f64, f64)> = segs
-        .iter()
-        .map(|g| (num(g, "start_s"), num(g, "end_s")))
-        .collect();
+    let bounds: Vec<(f64, f64)> = segs.iter().map(|g| (num(g, "start_s"), num(g, "end_s"))).collect();
     let want = [(0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 2.0)];
-    assert_eq!(
-        bounds.len(),
-        want.len(),
-        "segments split at 0.5, 1.0, 1.5: {bounds:?}"
-    );
+    assert_eq!(bounds.len(), want.len(), "segments split at 0.5, 1.0, 1.5: {bounds:?}");
     for ((a, b), (wa, wb)) in bounds.iter().zip(want) {
         assert!(
             (a - wa).abs() < 1e-9 && (b - wb).abs() < 1e-9,
@@ -807,14 +694,8 @@ fn check_summary(s: &Value, allocation: &str) {
             assert!(num(g, k).is_finite(), "segment {k} in {g}");
         }
         let st = &g["settling_time_s"];
-        assert!(
-            st.is_null() || st.as_f64().is_some_and(|t| t >= 0.0),
-            "settling_time_s = {st}"
-        );
-        assert!(
-            g.get("settling_time_s").is_some(),
-            "settling_time_s missing in {g}"
-        );
+        assert!(st.is_null() || st.as_f64().is_some_and(|t| t >= 0.0), "settling_time_s = {st}");
+        assert!(g.get("settling_time_s").is_some(), "settling_time_s missing in {g}");
     }
     let sat = num(s, "saturation_fraction");
     assert!((0.0..=1.0).contains(&sat), "saturation_fraction {sat}");
@@ -834,11 +715,7 @@ fn check_summary(s: &Value, allocation: &str) {
         .map(|p| p.as_str().expect("pattern name"))
         .collect();
     assert_eq!(pats.len(), 3, "{pats:?}");
-    assert!(
-        s["outputs"]["mcap"].is_string(),
-        "outputs.mcap: {}",
-        s["outputs"]
-    );
+    assert!(s["outputs"]["mcap"].is_string(), "outputs.mcap: {}", s["outputs"]);
 }
 
 #[test]
@@ -846,15 +723,8 @@ fn run_json_summary_and_mcap() {
     let dir = TempDir::new("run_json_summary_and_mcap");
     let file = dir.write("fast.toml", &fast_scenario());
     let out = dir.path("out");
-    let stdout = ok(&[
-        "run",
-        file.to_str().unwrap(),
-        "--json",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let s: Value = serde_json::from_str(&stdout)
-        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
+    let stdout = ok(&["run", file.to_str().unwrap(), "--json", "--out", out.to_str().unwrap()]);
+    let s: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
     check_summary(&s, "fixed");
     let mcap = PathBuf::from(s["outputs"]["mcap"].as_str().unwrap());
     assert_eq!(mcap, out.join("fixed.mcap"));
@@ -877,15 +747,8 @@ fn compare_json_has_both_allocations() {
     let dir = TempDir::new("compare_json_has_both_allocations");
     let file = dir.write("fast.toml", &fast_scenario());
     let out = dir.path("out");
-    let stdout = ok(&[
-        "compare",
-        file.to_str().unwrap(),
-        "--json",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let v: Value = serde_json::from_str(&stdout)
-        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
+    let stdout = ok(&["compare", file.to_str().unwrap(), "--json", "--out", out.to_str().unwrap()]);
+    let v: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
     let keys: Vec<&String> = v.as_object().expect("an object").keys().collect();
     assert_eq!(keys, ["fixed", "qp"]);
     check_summary(&v["fixed"], "fixed");
@@ -893,7 +756,12 @@ fn compare_json_has_both_allocations() {
     assert!(uint(&v["qp"], "qp_solves") > 0);
     assert_eq!(
         entries(&out),
-        vec!["fixed.mcap".to_string(), "fixed.svg".to_string(), "qp.mcap".to_string(), "qp.svg".to_string()]
+        vec![
+            "fixed.mcap".to_string(),
+            "fixed.svg".to_string(),
+            "qp.mcap".to_string(),
+            "qp.svg".to_string()
+        ]
     );
 }
 
@@ -913,15 +781,11 @@ fn run_qp_with_clarabel_solves_qps() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    let s: Value = serde_json::from_str(&stdout)
-        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
+    let s: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
     check_summary(&s, "qp");
     assert!(uint(&s, "qp_solves") > 0, "{}", s["qp_solves"]);
     if let Some(c) = s.get("clarabel_solves") {
-        assert!(
-            c.as_u64().is_some_and(|c| c > 0),
-            "--solver clarabel, but clarabel_solves = {c}"
-        );
+        assert!(c.as_u64().is_some_and(|c| c > 0), "--solver clarabel, but clarabel_solves = {c}");
     }
     assert_eq!(entries(&out), vec!["qp.mcap".to_string(), "qp.svg".to_string()]);
 }
@@ -942,10 +806,7 @@ fn list_shows_every_scenario_with_a_description() {
     // in the workspace: the built-ins and every file of scenarios/
     let rows = list_rows(&ok(&["list"]));
     let names: Vec<&str> = rows.iter().map(|(n, _)| n.as_str()).collect();
-    let mut want: Vec<String> = afc::builtin::SCENARIOS
-        .iter()
-        .map(|(n, _)| n.to_string())
-        .collect();
+    let mut want: Vec<String> = afc::builtin::SCENARIOS.iter().map(|(n, _)| n.to_string()).collect();
     for f in entries(&Path::new(MANIFEST_DIR).join("scenarios")) {
         if let Some(stem) = f.strip_suffix(".toml") {
             if !want.iter().any(|w| w == stem) {
@@ -953,19 +814,12 @@ fn list_shows_every_scenario_with_a_description() {
             }
         }
     }
-    assert_eq!(
-        rows.len(),
-        want.len(),
-        "one line per scenario:\n{names:?}\nexpected {want:?}"
-    );
+    assert_eq!(rows.len(), want.len(), "one line per scenario:\n{names:?}\nexpected {want:?}");
     for w in &want {
         let hits: Vec<&(String, String)> = rows.iter().filter(|(n, _)| n == w).collect();
         assert_eq!(hits.len(), 1, "`{w}` must appear once in {names:?}");
         let desc = &hits[0].1;
-        assert!(
-            !desc.is_empty() && !desc.starts_with("(invalid"),
-            "`{w}`: description `{desc}`"
-        );
+        assert!(!desc.is_empty() && !desc.starts_with("(invalid"), "`{w}`: description `{desc}`");
     }
     // elsewhere: the built-ins alone
     let dir = TempDir::new("list_shows_every_scenario_with_a_description");
@@ -984,31 +838,25 @@ fn read_mcap(path: &Path) -> BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> {
     let mut out: BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
         let m = m.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        out.entry(m.channel.topic.clone()).or_default().push((
-            m.log_time,
-            m.sequence,
-            m.data.into_owned(),
-        ));
+        out.entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, m.sequence, m.data.into_owned()));
     }
     out
 }
+
+/// (log time, sequence, data) of every message, per topic.
+type Messages = BTreeMap<String, Vec<(u64, u32, Vec<u8>)>>;
 
 #[test]
 fn same_input_same_mcap_messages() {
     let dir = TempDir::new("same_input_same_mcap_messages");
     let file = dir.write("fast.toml", &fast_scenario());
-    let runs: Vec<BTreeMap<String, Vec<(u64, u32, Vec<u8>)>>> = ["out1", "out2"]
+    let runs: Vec<Messages> = ["out1", "out2"]
         .iter()
         .map(|o| {
             let out = dir.path(o);
-            ok(&[
-                "run",
-                file.to_str().unwrap(),
-                "--allocation",
-                "qp",
-                "--out",
-                out.to_str().unwrap(),
-            ]);
+            ok(&["run", file.to_str().unwrap(), "--allocation", "qp", "--out", out.to_str().unwrap()]);
             read_mcap(&out.join("qp.mcap"))
         })
         .collect();
@@ -1017,12 +865,7 @@ fn same_input_same_mcap_messages() {
         assert!(a.len() > 100, "{topic}: {} messages", a.len());
         assert_eq!(a.len(), b.len(), "{topic}: message count");
         for (i, (x, y)) in a.iter().zip(b).enumerate() {
-            assert!(
-                x == y,
-                "{topic}: message {i} differs:\n{}\n{}",
-                text(&x.2),
-                text(&y.2)
-            );
+            assert!(x == y, "{topic}: message {i} differs:\n{}\n{}", text(&x.2), text(&y.2));
         }
     }
 }
@@ -1042,18 +885,16 @@ fn mcap_passes_the_python_checker() {
             std::env::var_os("CI").is_none(),
             "CI is set but the `mcap` Python package is not importable (pip install mcap): {why}"
         );
-        eprintln!("notice: mcap_passes_the_python_checker skipped: `python3 -c 'import mcap'` failed ({})", why.trim());
+        eprintln!(
+            "notice: mcap_passes_the_python_checker skipped: `python3 -c 'import mcap'` failed ({})",
+            why.trim()
+        );
         return;
     }
     let dir = TempDir::new("mcap_passes_the_python_checker");
     let file = dir.write("fast.toml", &fast_scenario());
     let out = dir.path("out");
-    ok(&[
-        "compare",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    ok(&["compare", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     for mode in ["fixed", "qp"] {
         let mcap = out.join(format!("{mode}.mcap"));
         let o = Command::new("python3")
@@ -1070,10 +911,7 @@ fn mcap_passes_the_python_checker() {
             mcap.display(),
             text(&o.stderr)
         );
-        assert!(
-            stdout.contains("5 channels") && stdout.trim_end().ends_with("ok"),
-            "{stdout}"
-        );
+        assert!(stdout.contains("5 channels") && stdout.trim_end().ends_with("ok"), "{stdout}");
     }
 }
 
@@ -1082,16 +920,31 @@ fn csv_and_svg_outputs() {
     let dir = TempDir::new("csv_and_svg_outputs");
     let file = dir.write("fast.toml", &fast_scenario());
     let out = dir.path("out");
-    let stdout = ok(&["run", file.to_str().unwrap(), "--allocation", "qp", "--csv", "--json", "--out", out.to_str().unwrap()]);
+    let stdout = ok(&[
+        "run",
+        file.to_str().unwrap(),
+        "--allocation",
+        "qp",
+        "--csv",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     let s: Value = serde_json::from_str(&stdout).unwrap();
     let csv = PathBuf::from(s["outputs"]["csv"].as_str().expect("outputs.csv is set with --csv"));
     let svg = PathBuf::from(s["outputs"]["svg"].as_str().expect("outputs.svg is always set"));
-    assert_eq!(entries(&out), vec!["qp.csv".to_string(), "qp.mcap".to_string(), "qp.svg".to_string()]);
+    assert_eq!(
+        entries(&out),
+        vec!["qp.csv".to_string(), "qp.mcap".to_string(), "qp.svg".to_string()]
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(header[0], "t");
-    assert!(header.contains(&"y_x_o1") && header.contains(&"cmd_3") && header.contains(&"chi_none"), "{header:?}");
+    assert!(
+        header.contains(&"y_x_o1") && header.contains(&"cmd_3") && header.contains(&"chi_none"),
+        "{header:?}"
+    );
     // decimated every 10 ms over 2 s: 201 rows including the last step
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 201);

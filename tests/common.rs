@@ -30,5 +30,8 @@ pub fn scenario(name: &str, edits: &[(&str, &str)]) -> Scenario {
 
 #[allow(dead_code)]
 pub fn overrides(mode: afc::scenario::AllocationMode) -> Overrides {
-    Overrides { allocation: Some(mode), solver: None }
+    Overrides {
+        allocation: Some(mode),
+        solver: None,
+    }
 }

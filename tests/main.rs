@@ -3,7 +3,7 @@
 mod common;
 
 mod bank;
+mod cli;
 mod models;
 mod realtime;
 mod scenarios;
-mod cli;

@@ -31,7 +31,8 @@ fn ch4_mass_matrix_is_spd_and_mdot_minus_2c_is_skew() {
         for l in 0..3 {
             let mut dq = Vector3::zeros();
             dq[l] = eps;
-            grad[l] = ((qd.transpose() * p.mass_matrix(&(q + dq)) * qd)[0] - (qd.transpose() * p.mass_matrix(&(q - dq)) * qd)[0]) / (2.0 * eps);
+            grad[l] =
+                ((qd.transpose() * p.mass_matrix(&(q + dq)) * qd)[0] - (qd.transpose() * p.mass_matrix(&(q - dq)) * qd)[0]) / (2.0 * eps);
         }
         let lagrange = mdot * qd - grad * 0.5;
         assert!((lagrange - p.coriolis_matrix(&q, &qd) * qd).amax() < 1e-6 * (1.0 + lagrange.amax()));
@@ -61,7 +62,11 @@ fn energy_balance(plant: &dyn Plant, x0: DVector<f64>, tau: impl Fn(f64) -> DVec
         work += dt / 6.0 * (p0 + 4.0 * pm + p1); // Simpson
     }
     let de = plant.energy(&x) - e0;
-    assert!((de - work).abs() < 1e-6 * (1.0 + work.abs().max(de.abs())), "{}: ΔE = {de}, work = {work}", plant.name());
+    assert!(
+        (de - work).abs() < 1e-6 * (1.0 + work.abs().max(de.abs())),
+        "{}: ΔE = {de}, work = {work}",
+        plant.name()
+    );
     assert!(work.abs() > 1e-3, "the test must actually do work");
 }
 
@@ -69,7 +74,18 @@ fn energy_balance(plant: &dyn Plant, x0: DVector<f64>, tau: impl Fn(f64) -> DVec
 fn ch4_energy_balance() {
     let p = PlatformCh4::default();
     let x0 = p.initial_state(&[1.0, 0.4], &[0.2, -0.3]).unwrap();
-    energy_balance(&p, x0, |t| DVector::from_vec(vec![60.0 + 10.0 * t.sin(), 70.0 - 5.0 * (2.0 * t).cos(), 55.0 + 8.0 * (0.7 * t).sin()]), 3.0);
+    energy_balance(
+        &p,
+        x0,
+        |t| {
+            DVector::from_vec(vec![
+                60.0 + 10.0 * t.sin(),
+                70.0 - 5.0 * (2.0 * t).cos(),
+                55.0 + 8.0 * (0.7 * t).sin(),
+            ])
+        },
+        3.0,
+    );
 }
 
 #[test]
@@ -81,12 +97,22 @@ fn ch6_energy_balance_and_structure() {
     assert!((&m - m.transpose()).amax() == 0.0);
     assert!(m.clone().symmetric_eigenvalues().min() > 0.0);
     let x0 = p.initial_state(&[1.0, 1.0], &[0.3, -0.2]).unwrap();
-    energy_balance(&p, x0, |t| DVector::from_vec(vec![70.0 + 10.0 * t.sin(), 40.0, 60.0 + 5.0 * (1.3 * t).cos()]), 3.0);
+    energy_balance(
+        &p,
+        x0,
+        |t| DVector::from_vec(vec![70.0 + 10.0 * t.sin(), 40.0, 60.0 + 5.0 * (1.3 * t).cos()]),
+        3.0,
+    );
 }
 
 #[test]
 fn ch6_regressor_reproduces_the_dynamics() {
-    let p = PlatformCh6 { mp: 7.3, ip: 2.1, b0: 1.4, g: 9.81 };
+    let p = PlatformCh6 {
+        mp: 7.3,
+        ip: 2.1,
+        b0: 1.4,
+        g: 9.81,
+    };
     let mut rng = Rng(6);
     let (mut m, mut c, mut g) = (DMatrix::zeros(2, 2), DMatrix::zeros(2, 2), DVector::zeros(2));
     let (mut y, mut f) = (DMatrix::zeros(2, 2), DVector::zeros(2));
@@ -107,7 +133,15 @@ fn ch6_regressor_reproduces_the_dynamics() {
 
 #[test]
 fn ch4_backstepping_form_matches_the_lagrangian_dynamics() {
-    let p = PlatformCh4 { m1: 1.2, m2: 0.8, m3: 1.1, mp: 9.0, ip: 1.3, b0: 1.2, g: 9.81 };
+    let p = PlatformCh4 {
+        m1: 1.2,
+        m2: 0.8,
+        m3: 1.1,
+        mp: 9.0,
+        ip: 1.3,
+        b0: 1.2,
+        g: 9.81,
+    };
     let mut rng = Rng(44);
     let (mut x1, mut x2) = (DVector::zeros(2), DVector::zeros(2));
     let (mut f, mut finv, mut finv_dot) = (DMatrix::zeros(2, 2), DMatrix::zeros(2, 2), DMatrix::zeros(2, 2));

@@ -39,7 +39,14 @@ fn allocations() -> u64 {
 /// `duration` seconds, and the number of Clarabel solves in it.
 fn run_allocations(name: &str, duration: &str, ov: Overrides) -> (i64, i64) {
     // both failure events inside the window, so failure and recovery steps are counted too
-    let sc = scenario(name, &[("duration = 200.0", duration), ("end = 100.0", "end = 51.0"), ("start = 150.0", "start = 51.5")]);
+    let sc = scenario(
+        name,
+        &[
+            ("duration = 200.0", duration),
+            ("end = 100.0", "end = 51.0"),
+            ("start = 150.0", "start = 51.5"),
+        ],
+    );
     let mut built = sc.build(ov).unwrap();
     let before = allocations();
     built.simulation.run(&built.info, &mut [&mut built.metrics]).unwrap();
@@ -57,7 +64,13 @@ fn per_step_allocations(name: &str, ov: Overrides) -> (i64, i64) {
 #[test]
 fn fixed_allocation_steps_do_not_allocate() {
     for name in ["ch6_lock_in_place_limited", "ch4_lock_in_place"] {
-        let (d, _) = per_step_allocations(name, Overrides { allocation: Some(AllocationMode::Fixed), solver: None });
+        let (d, _) = per_step_allocations(
+            name,
+            Overrides {
+                allocation: Some(AllocationMode::Fixed),
+                solver: None,
+            },
+        );
         assert_eq!(d, 0, "{name}: 2000 extra fixed-allocation steps made {d} allocations");
     }
 }
@@ -66,7 +79,13 @@ fn fixed_allocation_steps_do_not_allocate() {
 fn qp_closed_form_steps_do_not_allocate() {
     // no limits: every solve takes the closed-form path
     for name in ["ch6_lock_in_place", "ch4_lock_in_place"] {
-        let (d, solves) = per_step_allocations(name, Overrides { allocation: Some(AllocationMode::Qp), solver: None });
+        let (d, solves) = per_step_allocations(
+            name,
+            Overrides {
+                allocation: Some(AllocationMode::Qp),
+                solver: None,
+            },
+        );
         assert_eq!(solves, 0);
         assert_eq!(d, 0, "{name}: 2000 extra QP steps made {d} allocations");
     }
@@ -77,8 +96,20 @@ fn qp_closed_form_steps_do_not_allocate() {
 fn clarabel_allocations_per_solve() -> i64 {
     use afc_allocation::{Bounds, QpAllocator, QpSettings};
     use nalgebra::{DMatrix, DVector};
-    let bounds = Bounds { lower: DVector::from_element(3, -1.0), upper: DVector::from_element(3, 1.0) };
-    let mut qp = QpAllocator::new(2, DVector::from_element(3, 1.0), &bounds, QpSettings { force_solver: true, ..QpSettings::default() }).unwrap();
+    let bounds = Bounds {
+        lower: DVector::from_element(3, -1.0),
+        upper: DVector::from_element(3, 1.0),
+    };
+    let mut qp = QpAllocator::new(
+        2,
+        DVector::from_element(3, 1.0),
+        &bounds,
+        QpSettings {
+            force_solver: true,
+            ..QpSettings::default()
+        },
+    )
+    .unwrap();
     qp.b.copy_from(&DMatrix::from_row_slice(2, 3, &[2.0, 1.0, 0.0, 0.0, 0.0, 1.0]));
     qp.bounds = bounds;
     let mut worst = 0;
@@ -102,9 +133,18 @@ fn qp_steps_with_active_limits_allocate_only_inside_clarabel() {
     // ch6 limited: around the τ1 failure at 50 s the compensators press τ2 against its limit,
     // so Clarabel runs (two persistent solvers per pattern, data updated in place)
     for solver in [SolverChoice::Auto, SolverChoice::Clarabel] {
-        let (d, solves) = per_step_allocations("ch6_lock_in_place_limited", Overrides { allocation: Some(AllocationMode::Qp), solver: Some(solver) });
+        let (d, solves) = per_step_allocations(
+            "ch6_lock_in_place_limited",
+            Overrides {
+                allocation: Some(AllocationMode::Qp),
+                solver: Some(solver),
+            },
+        );
         assert!(solves > 100, "{solver:?}: the window must exercise Clarabel ({solves} solves)");
-        assert!(d <= per_solve * solves, "{solver:?}: {d} allocations in 2000 steps with {solves} Clarabel solves ({per_solve} each)");
+        assert!(
+            d <= per_solve * solves,
+            "{solver:?}: {d} allocations in 2000 steps with {solves} Clarabel solves ({per_solve} each)"
+        );
         eprintln!("{solver:?}: {d} allocations in 2000 steps, {solves} Clarabel solves, {per_solve} per Clarabel solve");
     }
 }

@@ -9,7 +9,12 @@ use afc::scenario::{AllocationMode, Overrides};
 
 fn run(name: &str, mode: AllocationMode) -> Summary {
     let sc = scenario(name, &[]);
-    let mut built = sc.build(Overrides { allocation: Some(mode), solver: None }).unwrap();
+    let mut built = sc
+        .build(Overrides {
+            allocation: Some(mode),
+            solver: None,
+        })
+        .unwrap();
     built.simulation.run(&built.info, &mut [&mut built.metrics]).unwrap();
     built.metrics.summary(built.patterns_left_out.clone())
 }
@@ -18,11 +23,25 @@ fn run(name: &str, mode: AllocationMode) -> Summary {
 /// peak, or below 1e-3 (stricter than the last sample alone, which an oscillating error can
 /// pass by luck of phase). Estimates stay inside their boxes.
 fn assert_converges(s: &Summary) {
-    assert!(s.estimates_inside_boxes, "{} {}: an estimate left its box", s.scenario, s.allocation);
+    assert!(
+        s.estimates_inside_boxes,
+        "{} {}: an estimate left its box",
+        s.scenario, s.allocation
+    );
     assert_eq!(s.solver_fallbacks, 0, "{} {}: solver fallbacks", s.scenario, s.allocation);
     for g in &s.segments {
         let ok = g.tail_peak <= 0.05 * g.peak || g.tail_peak < 1e-3;
-        assert!(ok && g.last <= 0.05 * g.peak.max(0.02), "{} {} segment {}–{} s: peak {:e}, tail peak {:e}, final {:e}", s.scenario, s.allocation, g.start_s, g.end_s, g.peak, g.tail_peak, g.last);
+        assert!(
+            ok && g.last <= 0.05 * g.peak.max(0.02),
+            "{} {} segment {}–{} s: peak {:e}, tail peak {:e}, final {:e}",
+            s.scenario,
+            s.allocation,
+            g.start_s,
+            g.end_s,
+            g.peak,
+            g.tail_peak,
+            g.last
+        );
     }
 }
 
@@ -39,7 +58,10 @@ fn ch4_lock_in_place_converges_after_every_event() {
 fn ch4_sinusoidal_thesis_gains_fall_short_and_tuned_converges() {
     // The thesis's γ = 0.01 leaves a large error at the end of the u2 failure: recorded, not hidden.
     let thesis = run("ch4_sinusoidal", AllocationMode::Fixed);
-    assert!(thesis.segments[1].tail_peak > 0.1 * thesis.segments[1].peak, "the thesis gains now converge: update the README and drop the tuned scenario");
+    assert!(
+        thesis.segments[1].tail_peak > 0.1 * thesis.segments[1].peak,
+        "the thesis gains now converge: update the README and drop the tuned scenario"
+    );
     for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
         assert_converges(&run("ch4_sinusoidal_tuned", mode));
     }
@@ -61,11 +83,21 @@ fn ch6_square_wave_bases_beat_the_constant_basis() {
         let square = run("ch6_square_wave_basis_tuned", mode);
         let (c, q) = (&constant.segments[1], &square.segments[1]);
         // the constant basis stays bounded but does not converge (thesis Remark 6.4) …
-        assert!(c.peak < 1.0 && c.tail_peak > 0.05 * c.peak, "constant basis: peak {}, tail {}", c.peak, c.tail_peak);
+        assert!(
+            c.peak < 1.0 && c.tail_peak > 0.05 * c.peak,
+            "constant basis: peak {}, tail {}",
+            c.peak,
+            c.tail_peak
+        );
         // … the square-wave bases do, with a clearly smaller error after the failure
         assert_converges(&square);
         assert!(q.rms < 0.8 * c.rms, "square {} vs constant {}", q.rms, c.rms);
-        assert!(q.tail_peak < 0.01 * c.tail_peak, "square tail {} vs constant tail {}", q.tail_peak, c.tail_peak);
+        assert!(
+            q.tail_peak < 0.01 * c.tail_peak,
+            "square tail {} vs constant tail {}",
+            q.tail_peak,
+            c.tail_peak
+        );
         assert!(constant.estimates_inside_boxes && square.estimates_inside_boxes);
     }
 }
@@ -75,9 +107,22 @@ fn limited_scenarios_qp_stays_inside_the_limits_and_tracks_no_worse() {
     for name in ["ch6_lock_in_place_limited", "ch4_lock_in_place_limited"] {
         let fixed = run(name, AllocationMode::Fixed);
         let qp = run(name, AllocationMode::Qp);
-        assert!(fixed.saturation_fraction > 0.0 && fixed.force_error_rms > 1e-3, "{name}: the limits must make the fixed bank saturate");
-        assert!(qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6, "{name}: QP lost {} vs fixed {}", qp.force_error_rms, fixed.force_error_rms);
-        assert!(qp.tracking.rms <= fixed.tracking.rms, "{name}: QP rms {} > fixed {}", qp.tracking.rms, fixed.tracking.rms);
+        assert!(
+            fixed.saturation_fraction > 0.0 && fixed.force_error_rms > 1e-3,
+            "{name}: the limits must make the fixed bank saturate"
+        );
+        assert!(
+            qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
+            "{name}: QP lost {} vs fixed {}",
+            qp.force_error_rms,
+            fixed.force_error_rms
+        );
+        assert!(
+            qp.tracking.rms <= fixed.tracking.rms,
+            "{name}: QP rms {} > fixed {}",
+            qp.tracking.rms,
+            fixed.tracking.rms
+        );
         assert!(qp.limit_fraction > 0.0, "{name}: the QP should use the limits, not avoid them");
         assert_converges(&qp);
         assert!(fixed.estimates_inside_boxes);
@@ -104,8 +149,16 @@ impl afc::record::Recorder for Commands {
 
 #[test]
 fn rate_limited_qp_moves_the_total_command_within_the_rate_box() {
-    let sc = scenario("ch6_lock_in_place_rate_limited", &[("duration = 200.0", "duration = 120.0"), ("start = 150.0", "start = 110.0")]);
-    let mut built = sc.build(Overrides { allocation: Some(AllocationMode::Qp), solver: None }).unwrap();
+    let sc = scenario(
+        "ch6_lock_in_place_rate_limited",
+        &[("duration = 200.0", "duration = 120.0"), ("start = 150.0", "start = 110.0")],
+    );
+    let mut built = sc
+        .build(Overrides {
+            allocation: Some(AllocationMode::Qp),
+            solver: None,
+        })
+        .unwrap();
     let mut rec = Commands::default();
     built.simulation.run(&built.info, &mut [&mut rec]).unwrap();
     let step = 500.0 * 1e-3;

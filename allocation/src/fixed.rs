@@ -37,14 +37,23 @@ impl FixedAllocator {
     /// Checks the rule against the problem size (`n` forces, `h` actuators).
     pub fn new(rule: FixedRule, n: usize, h: usize) -> Result<Self, AllocError> {
         if n == 0 || n > MAX_N {
-            return Err(AllocError::Invalid { what: "force dimension", why: format!("n = {n} must be in 1..={MAX_N}") });
+            return Err(AllocError::Invalid {
+                what: "force dimension",
+                why: format!("n = {n} must be in 1..={MAX_N}"),
+            });
         }
         if h < n {
-            return Err(AllocError::Invalid { what: "actuator count", why: format!("{h} actuators cannot deliver {n} forces") });
+            return Err(AllocError::Invalid {
+                what: "actuator count",
+                why: format!("{h} actuators cannot deliver {n} forces"),
+            });
         }
         let check = |j: usize| -> Result<(), AllocError> {
             if j >= h {
-                Err(AllocError::Invalid { what: "rule index", why: format!("actuator {j} is not among the {h} healthy ones") })
+                Err(AllocError::Invalid {
+                    what: "rule index",
+                    why: format!("actuator {j} is not among the {h} healthy ones"),
+                })
             } else {
                 Ok(())
             }
@@ -61,7 +70,10 @@ impl FixedAllocator {
                 for (c, &j) in s.iter().enumerate() {
                     check(j)?;
                     if s[..c].contains(&j) {
-                        return Err(AllocError::Invalid { what: "select rule", why: format!("actuator {j} listed twice") });
+                        return Err(AllocError::Invalid {
+                            what: "select rule",
+                            why: format!("actuator {j} listed twice"),
+                        });
                     }
                     hm[(j, c)] = 1.0;
                 }
@@ -77,12 +89,18 @@ impl FixedAllocator {
                 let mut hm = DMatrix::zeros(h, groups.len());
                 for (c, g) in groups.iter().enumerate() {
                     if g.is_empty() {
-                        return Err(AllocError::Invalid { what: "share rule", why: format!("group {c} is empty") });
+                        return Err(AllocError::Invalid {
+                            what: "share rule",
+                            why: format!("group {c} is empty"),
+                        });
                     }
                     for &j in g {
                         check(j)?;
                         if hm.row(j).iter().any(|&x| x != 0.0) {
-                            return Err(AllocError::Invalid { what: "share rule", why: format!("actuator {j} in two groups") });
+                            return Err(AllocError::Invalid {
+                                what: "share rule",
+                                why: format!("actuator {j} in two groups"),
+                            });
                         }
                         hm[(j, c)] = 1.0;
                     }
@@ -91,10 +109,17 @@ impl FixedAllocator {
             }
             FixedRule::Pinv(w) => {
                 if w.len() != h {
-                    return Err(AllocError::Dimension { what: "pinv weights", expected: h, got: w.len() });
+                    return Err(AllocError::Dimension {
+                        what: "pinv weights",
+                        expected: h,
+                        got: w.len(),
+                    });
                 }
                 if w.iter().any(|&x| !(x > 0.0 && x.is_finite())) {
-                    return Err(AllocError::Invalid { what: "pinv weights", why: "every weight must be positive and finite".into() });
+                    return Err(AllocError::Invalid {
+                        what: "pinv weights",
+                        why: "every weight must be positive and finite".into(),
+                    });
                 }
                 DMatrix::zeros(h, 0)
             }
@@ -121,7 +146,11 @@ impl FixedAllocator {
     /// Writes `A = H (B H)⁺` into `out` (offset zero, every row free). `b` is `n × h`.
     pub fn map_into(&mut self, b: &DMatrix<f64>, out: &mut LocalMap) -> Result<(), AllocError> {
         if b.shape() != (self.n, self.h) {
-            return Err(AllocError::Dimension { what: "B columns", expected: self.h, got: b.ncols() });
+            return Err(AllocError::Dimension {
+                what: "B columns",
+                expected: self.h,
+                got: b.ncols(),
+            });
         }
         out.offset.fill(0.0);
         out.rows.iter_mut().for_each(|r| *r = RowState::Free);

@@ -70,7 +70,16 @@ pub fn kkt_residuals(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn report(b: &DMatrix<f64>, w: &DVector<f64>, delta: &DVector<f64>, xi: &DVector<f64>, demand: &DVector<f64>, state: &[i8], primal: f64, slack_lambda: Option<DVector<f64>>) -> KktReport {
+fn report(
+    b: &DMatrix<f64>,
+    w: &DVector<f64>,
+    delta: &DVector<f64>,
+    xi: &DVector<f64>,
+    demand: &DVector<f64>,
+    state: &[i8],
+    primal: f64,
+    slack_lambda: Option<DVector<f64>>,
+) -> KktReport {
     let (n, h) = b.shape();
     let unattainable = slack_lambda.is_some();
     let (lambda, force) = match slack_lambda {
@@ -91,7 +100,13 @@ fn report(b: &DMatrix<f64>, w: &DVector<f64>, delta: &DVector<f64>, xi: &DVector
                 }
             }
             if !cholesky_in_place(&mut gram, n) {
-                return KktReport { stationarity: f64::INFINITY, primal, dual: 0.0, force: f64::INFINITY, unattainable: false };
+                return KktReport {
+                    stationarity: f64::INFINITY,
+                    primal,
+                    dual: 0.0,
+                    force: f64::INFINITY,
+                    unattainable: false,
+                };
             }
             cholesky_solve_in_place(&gram, n, &mut rhs);
             (DVector::from_vec(rhs), xi.amax() / (1.0 + demand.amax()))
@@ -116,5 +131,11 @@ fn report(b: &DMatrix<f64>, w: &DVector<f64>, delta: &DVector<f64>, xi: &DVector
             _ => dual = dual.max(nu / scale),
         }
     }
-    KktReport { stationarity, primal: primal.max(0.0), dual: dual.max(0.0), force, unattainable }
+    KktReport {
+        stationarity,
+        primal: primal.max(0.0),
+        dual: dual.max(0.0),
+        force,
+        unattainable,
+    }
 }

@@ -64,14 +64,7 @@ pub(crate) fn cholesky_solve_in_place(l: &DMatrix<f64>, k: usize, x: &mut [f64])
 /// With `reg = 0` this is `W⁻¹Bᵀ(BW⁻¹Bᵀ)⁻¹` on the free columns. `g` (n×n) is scratch and keeps
 /// the Cholesky factor on return. Returns `false` (and leaves `a` unspecified) when `G` is
 /// numerically singular.
-pub fn weighted_pinv_into(
-    b: &DMatrix<f64>,
-    w: &DVector<f64>,
-    free: &[bool],
-    reg: f64,
-    g: &mut DMatrix<f64>,
-    a: &mut DMatrix<f64>,
-) -> bool {
+pub fn weighted_pinv_into(b: &DMatrix<f64>, w: &DVector<f64>, free: &[bool], reg: f64, g: &mut DMatrix<f64>, a: &mut DMatrix<f64>) -> bool {
     let n = b.nrows();
     let h = b.ncols();
     debug_assert_eq!(a.shape(), (h, n));

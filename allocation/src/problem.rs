@@ -12,7 +12,10 @@ pub struct Bounds {
 impl Bounds {
     /// No limit on any of `h` actuators.
     pub fn unbounded(h: usize) -> Self {
-        Self { lower: DVector::from_element(h, f64::NEG_INFINITY), upper: DVector::from_element(h, f64::INFINITY) }
+        Self {
+            lower: DVector::from_element(h, f64::NEG_INFINITY),
+            upper: DVector::from_element(h, f64::INFINITY),
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -78,7 +81,11 @@ pub struct LocalMap {
 
 impl LocalMap {
     pub fn zeros(h: usize, n: usize) -> Self {
-        Self { map: DMatrix::zeros(h, n), offset: DVector::zeros(h), rows: vec![RowState::Free; h] }
+        Self {
+            map: DMatrix::zeros(h, n),
+            offset: DVector::zeros(h),
+            rows: vec![RowState::Free; h],
+        }
     }
 
     /// `u = map · d + offset`, written into `u` without allocating.

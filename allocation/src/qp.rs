@@ -27,7 +27,13 @@ pub struct QpSettings {
 
 impl Default for QpSettings {
     fn default() -> Self {
-        Self { slack_weight: 1e6, force_solver: false, solver_tolerance: 1e-10, verify_tolerance: 1e-9, max_iterations: 100 }
+        Self {
+            slack_weight: 1e6,
+            force_solver: false,
+            solver_tolerance: 1e-10,
+            verify_tolerance: 1e-9,
+            max_iterations: 100,
+        }
     }
 }
 
@@ -118,24 +124,43 @@ impl QpAllocator {
     pub fn new(n: usize, weights: DVector<f64>, structure: &Bounds, settings: QpSettings) -> Result<Self, AllocError> {
         let h = weights.len();
         if n == 0 || n > MAX_N {
-            return Err(AllocError::Invalid { what: "force dimension", why: format!("n = {n} must be in 1..={MAX_N}") });
+            return Err(AllocError::Invalid {
+                what: "force dimension",
+                why: format!("n = {n} must be in 1..={MAX_N}"),
+            });
         }
         if h < n {
-            return Err(AllocError::Invalid { what: "actuator count", why: format!("{h} actuators cannot deliver {n} forces") });
+            return Err(AllocError::Invalid {
+                what: "actuator count",
+                why: format!("{h} actuators cannot deliver {n} forces"),
+            });
         }
         if structure.len() != h {
-            return Err(AllocError::Dimension { what: "bounds", expected: h, got: structure.len() });
+            return Err(AllocError::Dimension {
+                what: "bounds",
+                expected: h,
+                got: structure.len(),
+            });
         }
         if weights.iter().any(|&w| !(w > 0.0 && w.is_finite())) {
-            return Err(AllocError::Invalid { what: "weights", why: "every effort weight must be positive and finite".into() });
+            return Err(AllocError::Invalid {
+                what: "weights",
+                why: "every effort weight must be positive and finite".into(),
+            });
         }
         if !(settings.slack_weight > 0.0 && settings.slack_weight.is_finite()) {
-            return Err(AllocError::Invalid { what: "slack weight", why: "must be positive and finite".into() });
+            return Err(AllocError::Invalid {
+                what: "slack weight",
+                why: "must be positive and finite".into(),
+            });
         }
         for j in 0..h {
             let (lo, hi) = (structure.lower[j], structure.upper[j]);
             if lo.is_nan() || hi.is_nan() || lo > hi || lo == f64::INFINITY || hi == f64::NEG_INFINITY {
-                return Err(AllocError::Invalid { what: "bounds", why: format!("actuator {j}: [{lo}, {hi}] is not a box") });
+                return Err(AllocError::Invalid {
+                    what: "bounds",
+                    why: format!("actuator {j}: [{lo}, {hi}] is not a box"),
+                });
             }
         }
         let finite_upper: Vec<bool> = structure.upper.iter().map(|x| x.is_finite()).collect();
@@ -231,11 +256,29 @@ impl QpAllocator {
         self.counters.clarabel += 1;
         // Stage 1: hard equality. Stage 2 (slack) only when stage 1 finds no solution, which
         // is how an unattainable demand shows itself.
-        let mut status = self.exact.solve(&self.b, &self.demand, &self.bounds, &self.preferred, &self.weights, &self.finite_upper, &self.finite_lower, self.settings.slack_weight);
+        let mut status = self.exact.solve(
+            &self.b,
+            &self.demand,
+            &self.bounds,
+            &self.preferred,
+            &self.weights,
+            &self.finite_upper,
+            &self.finite_lower,
+            self.settings.slack_weight,
+        );
         let mut iterations = self.exact.solver.info.iterations;
         let mut stage_is_exact = true;
         if !matches!(status, ClarabelStatus::Solved | ClarabelStatus::AlmostSolved) {
-            status = self.slack.solve(&self.b, &self.demand, &self.bounds, &self.preferred, &self.weights, &self.finite_upper, &self.finite_lower, self.settings.slack_weight);
+            status = self.slack.solve(
+                &self.b,
+                &self.demand,
+                &self.bounds,
+                &self.preferred,
+                &self.weights,
+                &self.finite_upper,
+                &self.finite_lower,
+                self.settings.slack_weight,
+            );
             iterations += self.slack.solver.info.iterations;
             stage_is_exact = false;
             self.slack_mode = true;
@@ -272,11 +315,17 @@ impl QpAllocator {
                 });
             }
             if !self.preferred[j].is_finite() {
-                return Err(AllocError::Invalid { what: "preferred effort", why: format!("actuator {j} is not finite") });
+                return Err(AllocError::Invalid {
+                    what: "preferred effort",
+                    why: format!("actuator {j} is not finite"),
+                });
             }
         }
         if self.b.iter().chain(self.demand.iter()).any(|x| !x.is_finite()) {
-            return Err(AllocError::Invalid { what: "B or demand", why: "contains a non-finite entry".into() });
+            return Err(AllocError::Invalid {
+                what: "B or demand",
+                why: "contains a non-finite entry".into(),
+            });
         }
         Ok(())
     }
@@ -414,7 +463,11 @@ impl QpAllocator {
         sol.residual.gemv(-1.0, &self.b, &sol.u, 1.0);
         for j in 0..h {
             let bl: f64 = (0..n).map(|r| self.b[(r, j)] * lam[r]).sum();
-            sol.bound_multiplier[j] = if self.free[j] { 0.0 } else { bl - self.weights[j] * (sol.u[j] - self.preferred[j]) };
+            sol.bound_multiplier[j] = if self.free[j] {
+                0.0
+            } else {
+                bl - self.weights[j] * (sol.u[j] - self.preferred[j])
+            };
         }
         sol.unattainable = unattainable;
     }
@@ -537,7 +590,15 @@ impl ClarabelStage {
             .build()
             .map_err(|e| AllocError::Solver(e.to_string()))?;
         let solver = DefaultSolver::new(&p, &q_vec, &a, &b_vec, &cones, cl_settings).map_err(|e| AllocError::Solver(e.to_string()))?;
-        Ok(Self { form, solver, p_nz, a_nz, q_vec, b_vec, n_eq })
+        Ok(Self {
+            form,
+            solver,
+            p_nz,
+            a_nz,
+            q_vec,
+            b_vec,
+            n_eq,
+        })
     }
 
     #[allow(clippy::too_many_arguments)]

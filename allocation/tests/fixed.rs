@@ -27,7 +27,11 @@ fn every_rule_inverts_b() {
         let h = n + 1 + (seed % 5) as usize;
         let b = mat(n, h, seed);
         let w = DVector::from_fn(h, |j, _| 1.0 + j as f64);
-        let sel: Vec<usize> = (0..n).map(|k| (k * 2 + seed as usize) % h).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+        let sel: Vec<usize> = (0..n)
+            .map(|k| (k * 2 + seed as usize) % h)
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
         let groups: Vec<Vec<usize>> = (0..n).map(|g| (0..h).filter(|j| j % n == g).collect()).collect();
         let mut rules = vec![FixedRule::Pinv(w.clone()), FixedRule::Share(groups.clone())];
         if sel.len() == n {
@@ -66,10 +70,22 @@ fn singular_and_malformed_rules_are_errors_not_panics() {
     let b = DMatrix::from_row_slice(2, 3, &[2.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
     // actuators 1 and 2 push the same direction: selecting them is singular
     assert_eq!(map(FixedRule::Select(vec![0, 1]), &b), Err(AllocError::RankDeficient { n: 2 }));
-    assert!(matches!(FixedAllocator::new(FixedRule::Select(vec![0]), 2, 3), Err(AllocError::Invalid { .. })));
-    assert!(matches!(FixedAllocator::new(FixedRule::Select(vec![0, 7]), 2, 3), Err(AllocError::Invalid { .. })));
-    assert!(matches!(FixedAllocator::new(FixedRule::Pinv(DVector::from_vec(vec![1.0, -1.0, 1.0])), 2, 3), Err(AllocError::Invalid { .. })));
-    assert!(matches!(FixedAllocator::new(FixedRule::Share(vec![vec![0, 1], vec![1, 2]]), 2, 3), Err(AllocError::Invalid { .. })));
+    assert!(matches!(
+        FixedAllocator::new(FixedRule::Select(vec![0]), 2, 3),
+        Err(AllocError::Invalid { .. })
+    ));
+    assert!(matches!(
+        FixedAllocator::new(FixedRule::Select(vec![0, 7]), 2, 3),
+        Err(AllocError::Invalid { .. })
+    ));
+    assert!(matches!(
+        FixedAllocator::new(FixedRule::Pinv(DVector::from_vec(vec![1.0, -1.0, 1.0])), 2, 3),
+        Err(AllocError::Invalid { .. })
+    ));
+    assert!(matches!(
+        FixedAllocator::new(FixedRule::Share(vec![vec![0, 1], vec![1, 2]]), 2, 3),
+        Err(AllocError::Invalid { .. })
+    ));
     // and the thesis's choice is fine
     assert!(map(FixedRule::Select(vec![1, 2]), &b).is_ok());
 }

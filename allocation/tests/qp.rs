@@ -45,8 +45,18 @@ fn draw(rng: &mut Rng, kind: Kind) -> Problem {
     let n = 2 + rng.index(2);
     let h = (n + 1).max(3) + rng.index(12 - (n + 1).max(3) + 1);
     let b = DMatrix::from_fn(n, h, |_, _| rng.uniform(-2.0, 2.0));
-    let w = DVector::from_fn(h, |_, _| if rng.index(4) == 0 { rng.uniform(10.0, 100.0) } else { rng.uniform(0.5, 2.0) });
-    let up = if rng.index(3) == 0 { DVector::from_fn(h, |_, _| rng.uniform(-0.3, 0.3)) } else { DVector::zeros(h) };
+    let w = DVector::from_fn(h, |_, _| {
+        if rng.index(4) == 0 {
+            rng.uniform(10.0, 100.0)
+        } else {
+            rng.uniform(0.5, 2.0)
+        }
+    });
+    let up = if rng.index(3) == 0 {
+        DVector::from_fn(h, |_, _| rng.uniform(-0.3, 0.3))
+    } else {
+        DVector::zeros(h)
+    };
     let width = match kind {
         Kind::Loose => 50.0,
         Kind::Tight | Kind::Unattainable => 1.0,
@@ -59,11 +69,20 @@ fn draw(rng: &mut Rng, kind: Kind) -> Problem {
     if let Kind::Unattainable = kind {
         d *= 40.0;
     }
-    Problem { b, w, up, bounds: Bounds { lower, upper }, d }
+    Problem {
+        b,
+        w,
+        up,
+        bounds: Bounds { lower, upper },
+        d,
+    }
 }
 
 fn allocator(p: &Problem, force: bool) -> QpAllocator {
-    let settings = QpSettings { force_solver: force, ..QpSettings::default() };
+    let settings = QpSettings {
+        force_solver: force,
+        ..QpSettings::default()
+    };
     let mut a = QpAllocator::new(p.b.nrows(), p.w.clone(), &p.bounds, settings).unwrap();
     a.b.copy_from(&p.b);
     a.demand.copy_from(&p.d);
@@ -85,7 +104,12 @@ fn kkt_holds_on_random_problems_and_agrees_with_clarabel() {
 
         let mut auto = allocator(&p, false);
         let sol = auto.solve().unwrap().clone();
-        assert_ne!(sol.path, SolvePath::Fallback, "case {case} ({kind:?}) needed the fallback: {:?}", sol.clarabel_status);
+        assert_ne!(
+            sol.path,
+            SolvePath::Fallback,
+            "case {case} ({kind:?}) needed the fallback: {:?}",
+            sol.clarabel_status
+        );
         let rep = kkt_residuals(&p.b, &p.w, &p.up, &p.bounds, &p.d, slack, &sol.u, 1e-7);
         assert!(rep.worst() < 1e-6, "case {case} ({kind:?}): KKT {rep:?}");
         counts[match sol.path {
@@ -99,7 +123,10 @@ fn kkt_holds_on_random_problems_and_agrees_with_clarabel() {
         // Local map reproduces the solution.
         let mut u = DVector::zeros(p.w.len());
         auto.local_map().apply_into(&p.d, &mut u);
-        assert!((&u - &sol.u).amax() <= 1e-9 * (1.0 + sol.u.amax()), "case {case}: local map inconsistent");
+        assert!(
+            (&u - &sol.u).amax() <= 1e-9 * (1.0 + sol.u.amax()),
+            "case {case}: local map inconsistent"
+        );
 
         // Forced Clarabel gives the same answer, and so does Clarabel's raw iterate.
         let mut forced = allocator(&p, true);
@@ -108,12 +135,22 @@ fn kkt_holds_on_random_problems_and_agrees_with_clarabel() {
         let scale = 1.0 + sol.u.amax();
         assert!((&fsol.u - &sol.u).amax() <= 1e-6 * scale, "case {case}: forced clarabel differs");
         let raw = forced.clarabel_raw();
-        assert!((raw - &sol.u).amax() <= 1e-6 * scale, "case {case} ({kind:?}): raw clarabel {raw} vs {}", sol.u);
-        assert_eq!(rep.unattainable, sol.unattainable, "case {case}: the KKT reading must match the allocator's");
+        assert!(
+            (raw - &sol.u).amax() <= 1e-6 * scale,
+            "case {case} ({kind:?}): raw clarabel {raw} vs {}",
+            sol.u
+        );
+        assert_eq!(
+            rep.unattainable, sol.unattainable,
+            "case {case}: the KKT reading must match the allocator's"
+        );
     }
     // The sample must exercise every regime, or the test proves less than it claims.
     assert!(counts[0] > 100 && counts[1] > 300, "paths {counts:?}");
-    assert!(active_seen > 300 && unattainable_seen > 200, "active {active_seen}, unattainable {unattainable_seen}");
+    assert!(
+        active_seen > 300 && unattainable_seen > 200,
+        "active {active_seen}, unattainable {unattainable_seen}"
+    );
 }
 
 #[test]

@@ -36,7 +36,23 @@ impl Backstepping {
     pub fn new(n: usize, c1: f64, c2: f64) -> Self {
         let v = || DVector::zeros(n);
         let m = || DMatrix::zeros(n, n);
-        Self { c1, c2, x1: v(), x2: v(), ym: v(), ymd: v(), ymdd: v(), z1: v(), z1d: v(), f: m(), f_inv: m(), f_inv_dot: m(), t1: v(), t2: v(), g1: v() }
+        Self {
+            c1,
+            c2,
+            x1: v(),
+            x2: v(),
+            ym: v(),
+            ymd: v(),
+            ymdd: v(),
+            z1: v(),
+            z1d: v(),
+            f: m(),
+            f_inv: m(),
+            f_inv_dot: m(),
+            t1: v(),
+            t2: v(),
+            g1: v(),
+        }
     }
 
     /// Fills `out` for state `x` at time `t`. Allocation-free.
@@ -58,7 +74,7 @@ impl Backstepping {
         self.t1.axpy(-self.c1, &self.z1, 1.0);
         self.f_inv.mul_to(&self.t1, &mut out.e_a);
         out.e_a.axpy(1.0, &self.x2, -1.0); // z₂ = x₂ − β
-        // t2 = −c₁ż₁ + ÿ_m ; β̇ = ḟ⁻¹ t1 + f⁻¹ t2  (accumulated into w0)
+                                           // t2 = −c₁ż₁ + ÿ_m ; β̇ = ḟ⁻¹ t1 + f⁻¹ t2  (accumulated into w0)
         self.t2.copy_from(&self.ymdd);
         self.t2.axpy(-self.c1, &self.z1d, 1.0);
         self.f_inv_dot.mul_to(&self.t1, &mut out.w0);

@@ -113,7 +113,15 @@ pub enum AllocationSetup {
     /// one rule per pattern; `weights` (m) serve the `pinv` rule
     Fixed { rules: Vec<FixedRuleSpec>, weights: Vec<f64> },
     /// W (m), u_p (m), and the actuator limits and rate limits (m; ±∞ / ∞ for none)
-    Qp { weights: Vec<f64>, preferred: Vec<f64>, lower: Vec<f64>, upper: Vec<f64>, rate: Vec<f64>, settings: QpSettings, rows: QpRows },
+    Qp {
+        weights: Vec<f64>,
+        preferred: Vec<f64>,
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        rate: Vec<f64>,
+        settings: QpSettings,
+        rows: QpRows,
+    },
 }
 
 /// How a QP compensator turns its solution into rows of command and regressors.
@@ -144,7 +152,10 @@ pub struct StepStats {
 
 enum Allocator {
     Fixed(FixedAllocator),
-    Qp { qp: Box<QpAllocator>, unconstrained: FixedAllocator },
+    Qp {
+        qp: Box<QpAllocator>,
+        unconstrained: FixedAllocator,
+    },
 }
 
 struct Compensator {
@@ -200,11 +211,24 @@ pub struct Bank {
 /// the pattern's healthy columns.
 pub fn fixed_allocator(pat: &Pattern, rule: &FixedRuleSpec, weights: &[f64], n: usize) -> Result<FixedAllocator, String> {
     let h = pat.healthy.len();
-    let local = |j: usize| pat.healthy.iter().position(|&x| x == j).ok_or_else(|| format!("pattern {}: the rule uses actuator {} which this pattern treats as failed", pat.name, j + 1));
+    let local = |j: usize| {
+        pat.healthy.iter().position(|&x| x == j).ok_or_else(|| {
+            format!(
+                "pattern {}: the rule uses actuator {} which this pattern treats as failed",
+                pat.name,
+                j + 1
+            )
+        })
+    };
     let rule = match rule {
         FixedRuleSpec::Pinv => FixedRule::Pinv(DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]))),
         FixedRuleSpec::Select(s) => FixedRule::Select(s.iter().map(|&j| local(j)).collect::<Result<_, _>>()?),
-        FixedRuleSpec::Share(groups) => FixedRule::Share(groups.iter().map(|g| g.iter().map(|&j| local(j)).collect::<Result<Vec<_>, _>>()).collect::<Result<_, _>>()?),
+        FixedRuleSpec::Share(groups) => FixedRule::Share(
+            groups
+                .iter()
+                .map(|g| g.iter().map(|&j| local(j)).collect::<Result<Vec<_>, _>>())
+                .collect::<Result<_, _>>()?,
+        ),
     };
     FixedAllocator::new(rule, n, h).map_err(|e| format!("pattern {}: {e}", pat.name))
 }
@@ -217,7 +241,9 @@ impl Bank {
     pub fn new(patterns: Vec<Pattern>, n: usize, m: usize, p: usize, config: BankConfig, setup: AllocationSetup) -> Result<Self, String> {
         let nb = config.basis.first().map_or(0, |b| b.len());
         if config.basis.len() != m || config.basis.iter().any(|b| b.len() != nb) {
-            return Err(format!("the failure basis must list the same number of functions for each of the {m} actuators"));
+            return Err(format!(
+                "the failure basis must list the same number of functions for each of the {m} actuators"
+            ));
         }
         if config.rho_box.len() != m || config.rho_box.iter().any(|b| b.len() != nb) {
             return Err(format!("the rho box must give {nb} intervals for each of the {m} actuators"));
@@ -236,16 +262,45 @@ impl Bank {
             let nf = pat.failed.len();
             let allocator = match &setup {
                 AllocationSetup::Fixed { rules, weights } => Allocator::Fixed(fixed_allocator(&pat, &rules[i], weights, n)?),
-                AllocationSetup::Qp { weights, lower, upper, rate, settings, .. } => {
+                AllocationSetup::Qp {
+                    weights,
+                    lower,
+                    upper,
+                    rate,
+                    settings,
+                    ..
+                } => {
                     let w = DVector::from_iterator(h, pat.healthy.iter().map(|&j| weights[j]));
                     // A side of the box is finite when the limit or the rate limit is.
                     let structure = Bounds {
-                        lower: DVector::from_iterator(h, pat.healthy.iter().map(|&j| if lower[j].is_finite() || rate[j].is_finite() { -1.0 } else { f64::NEG_INFINITY })),
-                        upper: DVector::from_iterator(h, pat.healthy.iter().map(|&j| if upper[j].is_finite() || rate[j].is_finite() { 1.0 } else { f64::INFINITY })),
+                        lower: DVector::from_iterator(
+                            h,
+                            pat.healthy.iter().map(|&j| {
+                                if lower[j].is_finite() || rate[j].is_finite() {
+                                    -1.0
+                                } else {
+                                    f64::NEG_INFINITY
+                                }
+                            }),
+                        ),
+                        upper: DVector::from_iterator(
+                            h,
+                            pat.healthy.iter().map(|&j| {
+                                if upper[j].is_finite() || rate[j].is_finite() {
+                                    1.0
+                                } else {
+                                    f64::INFINITY
+                                }
+                            }),
+                        ),
                     };
-                    let qp = QpAllocator::new(n, w.clone(), &structure, settings.clone()).map_err(|e| format!("pattern {}: {e}", pat.name))?;
+                    let qp =
+                        QpAllocator::new(n, w.clone(), &structure, settings.clone()).map_err(|e| format!("pattern {}: {e}", pat.name))?;
                     let unconstrained = FixedAllocator::new(FixedRule::Pinv(w), n, h).map_err(|e| format!("pattern {}: {e}", pat.name))?;
-                    Allocator::Qp { qp: Box::new(qp), unconstrained }
+                    Allocator::Qp {
+                        qp: Box::new(qp),
+                        unconstrained,
+                    }
                 }
             };
             let th0 = DVector::from_iterator(p, config.theta_init.iter().copied());
@@ -274,13 +329,28 @@ impl Bank {
             allocators.push(allocator);
         }
         let (qp_weights, qp_preferred, limits, rate) = match &setup {
-            AllocationSetup::Qp { weights, preferred, lower, upper, rate, .. } => (
+            AllocationSetup::Qp {
+                weights,
+                preferred,
+                lower,
+                upper,
+                rate,
+                ..
+            } => (
                 weights.clone(),
                 preferred.clone(),
-                Bounds { lower: DVector::from_vec(lower.clone()), upper: DVector::from_vec(upper.clone()) },
+                Bounds {
+                    lower: DVector::from_vec(lower.clone()),
+                    upper: DVector::from_vec(upper.clone()),
+                },
                 DVector::from_vec(rate.clone()),
             ),
-            AllocationSetup::Fixed { .. } => (vec![1.0; m], vec![0.0; m], Bounds::unbounded(m), DVector::from_element(m, f64::INFINITY)),
+            AllocationSetup::Fixed { .. } => (
+                vec![1.0; m],
+                vec![0.0; m],
+                Bounds::unbounded(m),
+                DVector::from_element(m, f64::INFINITY),
+            ),
         };
         let mut bank = Self {
             n,
@@ -296,7 +366,11 @@ impl Bank {
             limits,
             rate,
             is_qp,
-            qp_rows: if let AllocationSetup::Qp { rows, .. } = &setup { *rows } else { QpRows::default() },
+            qp_rows: if let AllocationSetup::Qp { rows, .. } = &setup {
+                *rows
+            } else {
+                QpRows::default()
+            },
             first_step: true,
             config,
         };
@@ -329,7 +403,13 @@ impl Bank {
     /// χ, θ (row-major h×p), ρ (row-major h×(nf·nb)), allocation rows and command of pattern i.
     pub fn view(&self, i: usize) -> PatternView<'_> {
         let c = &self.comps[i];
-        PatternView { chi: c.chi.as_slice(), theta: c.theta.as_slice(), rho: c.rho.as_slice(), rows: &c.map.rows, command: c.command.as_slice() }
+        PatternView {
+            chi: c.chi.as_slice(),
+            theta: c.theta.as_slice(),
+            rho: c.rho.as_slice(),
+            rows: &c.map.rows,
+            command: c.command.as_slice(),
+        }
     }
 
     /// The boxes the estimates must stay in (the known boxes widened to contain 0).
@@ -382,7 +462,9 @@ impl Bank {
         } else {
             for (c, alloc) in self.comps.iter_mut().zip(self.allocators.iter_mut()) {
                 let Allocator::Fixed(fixed) = alloc else { unreachable!() };
-                fixed.map_into(&c.b_h, &mut c.map).map_err(|e| format!("t = {t:.3} s, pattern {}: {e}", c.pattern.name))?;
+                fixed
+                    .map_into(&c.b_h, &mut c.map)
+                    .map_err(|e| format!("t = {t:.3} s, pattern {}: {e}", c.pattern.name))?;
                 c.evaluate_rows(sig);
                 for (r, &j) in c.pattern.healthy.iter().enumerate() {
                     tau_c[j] += c.command[r];
@@ -414,9 +496,13 @@ impl Bank {
         let rate_share = self.config.sample_period / self.comps.len() as f64;
         for oi in 0..self.order.len() {
             let c = &mut self.comps[self.order[oi]];
-            let Allocator::Qp { qp, unconstrained } = &mut self.allocators[self.order[oi]] else { unreachable!() };
+            let Allocator::Qp { qp, unconstrained } = &mut self.allocators[self.order[oi]] else {
+                unreachable!()
+            };
             // Pass 1: the demand from the unconstrained map.
-            unconstrained.map_into(&c.b_h, &mut c.map).map_err(|e| format!("pattern {}: {e}", c.pattern.name))?;
+            unconstrained
+                .map_into(&c.b_h, &mut c.map)
+                .map_err(|e| format!("pattern {}: {e}", c.pattern.name))?;
             c.evaluate_rows(sig);
             c.b_h.mul_to(&c.command, &mut c.demand);
             // Pass 2: QP in the room left, then the rows with the local map.
@@ -455,7 +541,11 @@ impl Bank {
             if sol.path == SolvePath::Fallback {
                 stats.fallbacks += 1;
             }
-            let rows_mode = if self.qp_rows == QpRows::Solution && qp.solution().unattainable { QpRows::LocalMap } else { self.qp_rows };
+            let rows_mode = if self.qp_rows == QpRows::Solution && qp.solution().unattainable {
+                QpRows::LocalMap
+            } else {
+                self.qp_rows
+            };
             match rows_mode {
                 QpRows::Solution => {
                     // Command u* + α n: the QP's solution plus as much (α ∈ [0, 1]) of the

@@ -36,7 +36,12 @@ pub struct Reference {
 impl Reference {
     pub fn constant(values: Vec<f64>) -> Self {
         let n = values.len();
-        Self { offset: values, amplitude: vec![0.0; n], omega: vec![0.0; n], phase: vec![0.0; n] }
+        Self {
+            offset: values,
+            amplitude: vec![0.0; n],
+            omega: vec![0.0; n],
+            phase: vec![0.0; n],
+        }
     }
     pub fn len(&self) -> usize {
         self.offset.len()

@@ -69,7 +69,11 @@ pub fn build_patterns(spec: &PatternSpec, units: &FailureUnits, b: &DMatrix<f64>
         let mut failed: Vec<usize> = set.iter().flat_map(|&u| units.actuators(u).iter().copied()).collect();
         failed.sort_unstable();
         let healthy: Vec<usize> = (0..m).filter(|j| !failed.contains(j)).collect();
-        let name = if failed.is_empty() { "none".to_string() } else { failed.iter().map(|j| format!("u{}", j + 1)).collect::<Vec<_>>().join("+") };
+        let name = if failed.is_empty() {
+            "none".to_string()
+        } else {
+            failed.iter().map(|j| format!("u{}", j + 1)).collect::<Vec<_>>().join("+")
+        };
         if patterns.iter().any(|p| p.failed == failed) {
             left_out.push(format!("pattern {name} is listed twice; kept once"));
             continue;
@@ -82,7 +86,12 @@ pub fn build_patterns(spec: &PatternSpec, units: &FailureUnits, b: &DMatrix<f64>
             ));
             continue;
         }
-        patterns.push(Pattern { name, failed_units: set, failed, healthy });
+        patterns.push(Pattern {
+            name,
+            failed_units: set,
+            failed,
+            healthy,
+        });
     }
     (patterns, left_out)
 }

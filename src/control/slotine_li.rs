@@ -31,7 +31,18 @@ impl SlotineLi {
     pub fn new(lambda: DVector<f64>, kd: DVector<f64>) -> Self {
         let n = lambda.len();
         let z = || DVector::zeros(n);
-        Self { lambda, kd, q: z(), qd: z(), q_ref: z(), qd_ref: z(), qdd_ref: z(), v: z(), vd: z(), f: z() }
+        Self {
+            lambda,
+            kd,
+            q: z(),
+            qd: z(),
+            q_ref: z(),
+            qd_ref: z(),
+            qdd_ref: z(),
+            v: z(),
+            vd: z(),
+            f: z(),
+        }
     }
 
     /// Fills `out` for state `x` at time `t`. Allocation-free.

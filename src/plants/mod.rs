@@ -69,7 +69,15 @@ pub trait LagrangianModel: Send + Sync {
     fn coriolis(&self, q: &DVector<f64>, qd: &DVector<f64>, c: &mut DMatrix<f64>);
     fn gravity(&self, q: &DVector<f64>, g: &mut DVector<f64>);
     fn input(&self, q: &DVector<f64>, b: &mut DMatrix<f64>);
-    fn regressor(&self, q: &DVector<f64>, qd: &DVector<f64>, v: &DVector<f64>, vd: &DVector<f64>, y: &mut DMatrix<f64>, f: &mut DVector<f64>);
+    fn regressor(
+        &self,
+        q: &DVector<f64>,
+        qd: &DVector<f64>,
+        v: &DVector<f64>,
+        vd: &DVector<f64>,
+        y: &mut DMatrix<f64>,
+        f: &mut DVector<f64>,
+    );
     /// θ*, for tests and reports only — a controller must not read it.
     fn true_params(&self) -> DVector<f64>;
 }

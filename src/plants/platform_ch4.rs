@@ -56,7 +56,15 @@ pub struct PlatformCh4 {
 impl Default for PlatformCh4 {
     /// Thesis §4.6.1: m₁ = m₂ = m₃ = 1 kg, m_p = 10 kg, I_p = 1 kg·m², b₀ = 1 m; g = 9.81 m/s².
     fn default() -> Self {
-        Self { m1: 1.0, m2: 1.0, m3: 1.0, mp: 10.0, ip: 1.0, b0: 1.0, g: 9.81 }
+        Self {
+            m1: 1.0,
+            m2: 1.0,
+            m3: 1.0,
+            mp: 10.0,
+            ip: 1.0,
+            b0: 1.0,
+            g: 9.81,
+        }
     }
 }
 
@@ -75,7 +83,9 @@ impl PlatformCh4 {
     /// M(q) in actuator coordinates.
     pub fn mass_matrix(&self, q: &Vector3<f64>) -> Matrix3<f64> {
         let k = self.k(C.dot(q));
-        Matrix3::from_diagonal(&Vector3::new(self.m1, self.m1 + self.m2, self.m3)) + A * A.transpose() * (self.mp / 4.0) + C * C.transpose() * (self.ip * k * k)
+        Matrix3::from_diagonal(&Vector3::new(self.m1, self.m1 + self.m2, self.m3))
+            + A * A.transpose() * (self.mp / 4.0)
+            + C * C.transpose() * (self.ip * k * k)
     }
     /// C(q, q̇) in actuator coordinates.
     pub fn coriolis_matrix(&self, q: &Vector3<f64>, qd: &Vector3<f64>) -> Matrix3<f64> {
@@ -153,7 +163,14 @@ impl Plant for PlatformCh4 {
         let right = (qb1 - qb2) / 2.0;
         let leftd = (qbd1 + qbd2) / 2.0;
         let rightd = (qbd1 - qbd2) / 2.0;
-        Ok(DVector::from_vec(vec![left / 2.0, left / 2.0, right, leftd / 2.0, leftd / 2.0, rightd]))
+        Ok(DVector::from_vec(vec![
+            left / 2.0,
+            left / 2.0,
+            right,
+            leftd / 2.0,
+            leftd / 2.0,
+            rightd,
+        ]))
     }
     fn as_backstepping(&self) -> Option<&dyn BacksteppingModel> {
         Some(self)

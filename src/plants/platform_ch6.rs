@@ -35,7 +35,12 @@ pub struct PlatformCh6 {
 impl Default for PlatformCh6 {
     /// Thesis §6.4.3: m_p = 10 kg, I_p = 1 kg·m², b₀ = 1 m; g = 9.81 m/s².
     fn default() -> Self {
-        Self { mp: 10.0, ip: 1.0, b0: 1.0, g: 9.81 }
+        Self {
+            mp: 10.0,
+            ip: 1.0,
+            b0: 1.0,
+            g: 9.81,
+        }
     }
 }
 
@@ -59,7 +64,10 @@ impl PlatformCh6 {
     }
     fn generalized_force(tau: &DVector<f64>) -> Vector2<f64> {
         let e = Self::E;
-        Vector2::new(e[0][0] * tau[0] + e[0][1] * tau[1] + e[0][2] * tau[2], e[1][0] * tau[0] + e[1][1] * tau[1] + e[1][2] * tau[2])
+        Vector2::new(
+            e[0][0] * tau[0] + e[0][1] * tau[1] + e[0][2] * tau[2],
+            e[1][0] * tau[0] + e[1][1] * tau[1] + e[1][2] * tau[2],
+        )
     }
 }
 
@@ -147,7 +155,15 @@ impl LagrangianModel for PlatformCh6 {
     fn input(&self, q: &DVector<f64>, b: &mut DMatrix<f64>) {
         self.input_matrix(q, b)
     }
-    fn regressor(&self, _q: &DVector<f64>, _qd: &DVector<f64>, _v: &DVector<f64>, vd: &DVector<f64>, y: &mut DMatrix<f64>, f: &mut DVector<f64>) {
+    fn regressor(
+        &self,
+        _q: &DVector<f64>,
+        _qd: &DVector<f64>,
+        _v: &DVector<f64>,
+        vd: &DVector<f64>,
+        y: &mut DMatrix<f64>,
+        f: &mut DVector<f64>,
+    ) {
         let vd = Vector2::new(vd[0], vd[1]);
         let ym = Self::dm() * vd + Vector2::new(1.5, 0.5) * self.g;
         let yi = self.di() * vd;

@@ -283,15 +283,10 @@ pub(super) struct Decimator {
 impl Decimator {
     pub(super) fn new(info: &RunInfo, record_period: f64) -> Result<Self, String> {
         if !(info.sample_period.is_finite() && info.sample_period > 0.0) {
-            return Err(format!(
-                "sample period must be positive and finite, got {}",
-                info.sample_period
-            ));
+            return Err(format!("sample period must be positive and finite, got {}", info.sample_period));
         }
         if !(record_period.is_finite() && record_period >= 0.0) {
-            return Err(format!(
-                "record period must be non-negative and finite, got {record_period}"
-            ));
+            return Err(format!("record period must be non-negative and finite, got {record_period}"));
         }
         // `as` saturates; a period longer than the run records the first and last steps
         let every = ((record_period / info.sample_period).round() as u64).max(1);
@@ -327,12 +322,7 @@ pub(super) struct Shape {
 impl Shape {
     pub(super) fn new(info: &RunInfo) -> Result<Self, String> {
         for p in &info.patterns {
-            if let Some(&j) = p
-                .healthy
-                .iter()
-                .chain(&p.failed)
-                .find(|&&j| j >= info.actuators)
-            {
+            if let Some(&j) = p.healthy.iter().chain(&p.failed).find(|&&j| j >= info.actuators) {
                 return Err(format!(
                     "pattern `{}` names actuator index {j}, but there are {} actuators",
                     p.name, info.actuators
@@ -342,11 +332,7 @@ impl Shape {
         Ok(Shape {
             outputs: info.output_names.len(),
             actuators: info.actuators,
-            patterns: info
-                .patterns
-                .iter()
-                .map(|p| (p.name.clone(), p.healthy.len()))
-                .collect(),
+            patterns: info.patterns.iter().map(|p| (p.name.clone(), p.healthy.len())).collect(),
         })
     }
 
@@ -363,10 +349,7 @@ impl Shape {
         ];
         for (field, got, want) in lens {
             if got != want {
-                return Err(format!(
-                    "field `{field}` has {got} values, expected {want} (step {})",
-                    v.step
-                ));
+                return Err(format!("field `{field}` has {got} values, expected {want} (step {})", v.step));
             }
         }
         for ((name, rows), p) in self.patterns.iter().zip(v.patterns) {
@@ -558,8 +541,7 @@ impl<S: Session> FileRecorder<S> {
         if !matches!(self.state, Lifecycle::Idle) {
             return Err(self.not_open("begin"));
         }
-        let result =
-            S::begin(&self.path, info, self.record_period).map(|s| Lifecycle::Open(Box::new(s)));
+        let result = S::begin(&self.path, info, self.record_period).map(|s| Lifecycle::Open(Box::new(s)));
         self.settle(result)
     }
 
@@ -600,8 +582,7 @@ pub(super) mod tests {
 
     impl TestDir {
         pub(crate) fn new(kind: &str, test: &str) -> Self {
-            let dir =
-                std::env::temp_dir().join(format!("afc-{kind}-{}-{test}", std::process::id()));
+            let dir = std::env::temp_dir().join(format!("afc-{kind}-{}-{test}", std::process::id()));
             let _ = fs::remove_dir_all(&dir);
             fs::create_dir_all(&dir).unwrap();
             TestDir(dir)
@@ -684,9 +665,7 @@ pub(super) mod tests {
             let reference = vec![0.1 + 0.2 * s, -0.2];
             let error: Vec<f64> = output.iter().zip(&reference).map(|(y, r)| y - r).collect();
             let error_norm = error.iter().map(|e| e * e).sum::<f64>().sqrt();
-            let failed = (0..3)
-                .map(|j| j == 2 && (FAIL_START..FAIL_END).contains(&step))
-                .collect();
+            let failed = (0..3).map(|j| j == 2 && (FAIL_START..FAIL_END).contains(&step)).collect();
             let healthy: Vec<usize> = info.patterns.iter().map(|p| p.healthy.len()).collect();
             Fake {
                 step,
@@ -701,11 +680,7 @@ pub(super) mod tests {
                 force_error: 1e-7 * s,
                 chi: healthy
                     .iter()
-                    .map(|&h| {
-                        (0..h)
-                            .map(|r| (0.01 * s + 0.1 * r as f64).min(1.0))
-                            .collect()
-                    })
+                    .map(|&h| (0..h).map(|r| (0.01 * s + 0.1 * r as f64).min(1.0)).collect())
                     .collect(),
                 theta: healthy.iter().map(|&h| vec![1.0; h * 2]).collect(),
                 rho: healthy.iter().map(|&h| vec![0.0; h]).collect(),
@@ -766,9 +741,7 @@ pub(super) mod tests {
         assert!(text.ends_with('\n'));
         let mut lines = text.lines();
         let header = lines.next().unwrap().split(',').map(String::from).collect();
-        let rows = lines
-            .map(|l| l.split(',').map(String::from).collect())
-            .collect();
+        let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
         (header, rows)
     }
 
@@ -815,9 +788,7 @@ pub(super) mod tests {
         record(&info, &path, 0.0, 1);
         let text = fs::read_to_string(&path).unwrap();
         assert!(
-            text.starts_with(
-                "t,\"y_x,\"\"y\"\"\",\"yref_x,\"\"y\"\"\",\"err_x,\"\"y\"\"\",y_theta,"
-            ),
+            text.starts_with("t,\"y_x,\"\"y\"\"\",\"yref_x,\"\"y\"\"\",\"err_x,\"\"y\"\"\",y_theta,"),
             "{text}"
         );
     }
@@ -910,10 +881,7 @@ pub(super) mod tests {
         }
         // the awkward values are there
         let last = &rows[rows.len() - 1];
-        assert_eq!(
-            last[header.iter().position(|h| h == "applied_2").unwrap()],
-            "-0"
-        );
+        assert_eq!(last[header.iter().position(|h| h == "applied_2").unwrap()], "-0");
         assert!(last[header.iter().position(|h| h == "cmd_3").unwrap()].contains('e'));
     }
 
@@ -940,11 +908,7 @@ pub(super) mod tests {
         ] {
             let mut s = String::new();
             push_number(&mut s, x);
-            assert_eq!(
-                s.parse::<f64>().unwrap().to_bits(),
-                x.to_bits(),
-                "{x} -> {s}"
-            );
+            assert_eq!(s.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{x} -> {s}");
             assert!(s.len() <= 24, "{x} -> {s}");
         }
     }
@@ -954,16 +918,8 @@ pub(super) mod tests {
         type Poison = fn(&mut Fake);
         let cases: [(&str, Poison, &[&str]); 5] = [
             ("output", |f| f.output[1] = f64::NAN, &["y_theta", "NaN"]),
-            (
-                "applied",
-                |f| f.applied[0] = f64::INFINITY,
-                &["applied_1", "inf"],
-            ),
-            (
-                "chi",
-                |f| f.chi[1][0] = f64::NEG_INFINITY,
-                &["chi_a3_failed"],
-            ),
+            ("applied", |f| f.applied[0] = f64::INFINITY, &["applied_1", "inf"]),
+            ("chi", |f| f.chi[1][0] = f64::NEG_INFINITY, &["chi_a3_failed"]),
             ("force", |f| f.force_error = f64::NAN, &["force_error"]),
             ("time", |f| f.t = f64::NAN, &["column `t`", "step 7"]),
         ];
@@ -1022,11 +978,7 @@ pub(super) mod tests {
         for k in 0..10 {
             Fake::new(k, &info).with_view(|v| rec.step(v)).unwrap();
         }
-        assert_eq!(
-            dir.entries().len(),
-            1,
-            "the temporary file exists while recording"
-        );
+        assert_eq!(dir.entries().len(), 1, "the temporary file exists while recording");
         assert!(!path.exists());
         drop(rec);
         assert!(dir.entries().is_empty(), "left {:?}", dir.entries());

@@ -78,13 +78,7 @@ use serde_json::{json, Value};
 use super::{PatternView, RecordError, Recorder, RunInfo, StepView};
 
 /// The topics, in the order their channels are added and their messages written each step.
-pub const TOPICS: [&str; 5] = [
-    "/tracking",
-    "/effort",
-    "/failures",
-    "/estimates",
-    "/allocation",
-];
+pub const TOPICS: [&str; 5] = ["/tracking", "/effort", "/failures", "/estimates", "/allocation"];
 const TRACKING: usize = 0;
 const EFFORT: usize = 1;
 const FAILURES: usize = 2;
@@ -218,12 +212,7 @@ impl McapRecorder {
 
         let mut patterns = Vec::with_capacity(info.patterns.len());
         for p in &info.patterns {
-            if let Some(&j) = p
-                .healthy
-                .iter()
-                .chain(&p.failed)
-                .find(|&&j| j >= info.actuators)
-            {
+            if let Some(&j) = p.healthy.iter().chain(&p.failed).find(|&&j| j >= info.actuators) {
                 return Err(other(format!(
                     "pattern `{}` names actuator index {j}, but there are {} actuators",
                     p.name, info.actuators
@@ -246,10 +235,7 @@ impl McapRecorder {
 
         // the temporary file, next to the target so that the final rename stays on one
         // file system
-        let file_name = self
-            .path
-            .file_name()
-            .ok_or_else(|| other("not a file path".to_string()))?;
+        let file_name = self.path.file_name().ok_or_else(|| other("not a file path".to_string()))?;
         let dir = match self.path.parent() {
             Some(d) if !d.as_os_str().is_empty() => {
                 fs::create_dir_all(d).map_err(|source| RecordError::Io {
@@ -277,18 +263,12 @@ impl McapRecorder {
             })?;
         // from here on, the Open owns the temporary file: on error the caller's abort()
         // removes it
-        let writer = WriteOptions::new()
-            .library("afc")
-            .profile("")
-            .create(BufWriter::new(file));
+        let writer = WriteOptions::new().library("afc").profile("").create(BufWriter::new(file));
         let writer = match writer {
             Ok(w) => w,
             Err(source) => {
                 let _ = fs::remove_file(&tmp);
-                return Err(RecordError::Mcap {
-                    path: target,
-                    source,
-                });
+                return Err(RecordError::Mcap { path: target, source });
             }
         };
         let mut open = Box::new(Open {
@@ -345,11 +325,7 @@ impl McapRecorder {
             let view = pending.view(&patterns);
             open.write_step(&view, &target)?;
         }
-        let mut writer = open
-            .sink
-            .writer
-            .take()
-            .expect("the writer is present while open");
+        let mut writer = open.sink.writer.take().expect("the writer is present while open");
         let finished = writer.finish();
         // unwrap the layers even on error, so that the file is closed before it is removed
         let buffered = writer.into_inner();
@@ -442,10 +418,7 @@ fn fmt_actuators(indices: &[usize]) -> String {
 
 /// The `parameters` metadata: the run's own parameters plus the fixed keys. A parameter
 /// that repeats a fixed key with a different value is an error.
-fn parameters_metadata(
-    info: &RunInfo,
-    record_period: f64,
-) -> Result<BTreeMap<String, String>, String> {
+fn parameters_metadata(info: &RunInfo, record_period: f64) -> Result<BTreeMap<String, String>, String> {
     let mut map = BTreeMap::new();
     let fixed = [
         ("scenario", info.scenario.clone()),
@@ -461,11 +434,7 @@ fn parameters_metadata(
     }
     for (k, v) in &info.parameters {
         match map.get(k) {
-            Some(old) if old != v => {
-                return Err(format!(
-                    "parameter `{k}` given twice with different values: `{old}` and `{v}`"
-                ))
-            }
+            Some(old) if old != v => return Err(format!("parameter `{k}` given twice with different values: `{old}` and `{v}`")),
             Some(_) => {}
             None => {
                 map.insert(k.clone(), v.clone());
@@ -477,30 +446,20 @@ fn parameters_metadata(
 
 impl Sink {
     fn writer(&mut self) -> &mut Writer<BufWriter<File>> {
-        self.writer
-            .as_mut()
-            .expect("the writer is present while open")
+        self.writer.as_mut().expect("the writer is present while open")
     }
 
     /// Schemas, channels, the scenario attachment and the metadata records.
-    fn write_header(
-        &mut self,
-        info: &RunInfo,
-        parameters: &BTreeMap<String, String>,
-        target: &str,
-    ) -> Result<(), RecordError> {
+    fn write_header(&mut self, info: &RunInfo, parameters: &BTreeMap<String, String>, target: &str) -> Result<(), RecordError> {
         let mcap_err = |source| RecordError::Mcap {
             path: target.to_string(),
             source,
         };
         let schemas = schemas(info);
         for (i, (name, schema)) in schemas.iter().enumerate() {
-            let data = serde_json::to_vec_pretty(schema)
-                .map_err(|e| RecordError::Other(format!("{target}: schema {name}: {e}")))?;
+            let data = serde_json::to_vec_pretty(schema).map_err(|e| RecordError::Other(format!("{target}: schema {name}: {e}")))?;
             let writer = self.writer();
-            let schema_id = writer
-                .add_schema(name, "jsonschema", &data)
-                .map_err(mcap_err)?;
+            let schema_id = writer.add_schema(name, "jsonschema", &data).map_err(mcap_err)?;
             self.channels[i] = writer
                 .add_channel(schema_id, TOPICS[i], "json", &BTreeMap::new())
                 .map_err(mcap_err)?;
@@ -527,11 +486,7 @@ impl Sink {
             .map(|p| {
                 (
                     p.name.clone(),
-                    format!(
-                        "healthy {}; failed {}",
-                        fmt_actuators(&p.healthy),
-                        fmt_actuators(&p.failed)
-                    ),
+                    format!("healthy {}; failed {}", fmt_actuators(&p.healthy), fmt_actuators(&p.failed)),
                 )
             })
             .collect();
@@ -544,26 +499,16 @@ impl Sink {
         Ok(())
     }
 
-    fn put<M: Serialize>(
-        &mut self,
-        topic: usize,
-        time: u64,
-        message: &M,
-        target: &str,
-    ) -> Result<(), RecordError> {
+    fn put<M: Serialize>(&mut self, topic: usize, time: u64, message: &M, target: &str) -> Result<(), RecordError> {
         self.buf.clear();
-        serde_json::to_writer(&mut self.buf, message)
-            .map_err(|e| RecordError::Other(format!("{target}: {}: JSON: {e}", TOPICS[topic])))?;
+        serde_json::to_writer(&mut self.buf, message).map_err(|e| RecordError::Other(format!("{target}: {}: JSON: {e}", TOPICS[topic])))?;
         let header = MessageHeader {
             channel_id: self.channels[topic],
             sequence: self.sequence[topic],
             log_time: time,
             publish_time: time,
         };
-        let writer = self
-            .writer
-            .as_mut()
-            .expect("the writer is present while open");
+        let writer = self.writer.as_mut().expect("the writer is present while open");
         writer
             .write_to_known_channel(&header, &self.buf)
             .map_err(|source| RecordError::Mcap {
@@ -597,10 +542,7 @@ impl Open {
             force_error: view.force_error,
         };
         sink.put(EFFORT, time, &effort, target)?;
-        let failures = FailuresMsg {
-            t,
-            failed: view.failed,
-        };
+        let failures = FailuresMsg { t, failed: view.failed };
         sink.put(FAILURES, time, &failures, target)?;
         let estimates = EstimatesMsg {
             t,
@@ -631,9 +573,7 @@ fn log_time(t: f64) -> Result<u64, String> {
     if (0.0..18_446_744_073_709_551_616.0).contains(&ns) {
         Ok(ns as u64)
     } else {
-        Err(format!(
-            "simulation time t = {t} s cannot be an MCAP log time (ns from 0)"
-        ))
+        Err(format!("simulation time t = {t} s cannot be an MCAP log time (ns from 0)"))
     }
 }
 
@@ -644,20 +584,12 @@ fn check_len(topic: &str, field: &str, got: usize, want: usize) -> Result<(), St
     if got == want {
         Ok(())
     } else {
-        Err(format!(
-            "{topic}: field `{field}` has {got} values, expected {want}"
-        ))
+        Err(format!("{topic}: field `{field}` has {got} values, expected {want}"))
     }
 }
 
 /// Fails on the first non-finite value; `row_width` > 0 names matrix entries `[r][c]`.
-fn check_finite(
-    topic: &str,
-    field: &str,
-    values: &[f64],
-    row_width: usize,
-    view: &StepView<'_>,
-) -> Result<(), String> {
+fn check_finite(topic: &str, field: &str, values: &[f64], row_width: usize, view: &StepView<'_>) -> Result<(), String> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => {
@@ -665,12 +597,7 @@ fn check_finite(
                 Some(r) => format!("[{r}][{}]", i % row_width),
                 None => format!("[{i}]"),
             };
-            Err(non_finite(
-                topic,
-                &format!("{field}{index}"),
-                values[i],
-                view,
-            ))
+            Err(non_finite(topic, &format!("{field}{index}"), values[i], view))
         }
     }
 }
@@ -861,19 +788,14 @@ struct AllocationPattern<'a> {
 
 impl Serialize for AllocationPatterns<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.collect_seq(
-            self.layout
-                .iter()
-                .zip(self.views)
-                .map(|(pl, pv)| AllocationPattern {
-                    name: &pl.name,
-                    active: ActiveRows {
-                        healthy: &pl.healthy,
-                        rows: pv.rows,
-                    },
-                    command: pv.command,
-                }),
-        )
+        s.collect_seq(self.layout.iter().zip(self.views).map(|(pl, pv)| AllocationPattern {
+            name: &pl.name,
+            active: ActiveRows {
+                healthy: &pl.healthy,
+                rows: pv.rows,
+            },
+            command: pv.command,
+        }))
     }
 }
 
@@ -890,22 +812,11 @@ struct ActiveRow {
 
 impl Serialize for ActiveRows<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.collect_seq(
-            self.healthy
-                .iter()
-                .zip(self.rows)
-                .filter_map(|(&actuator, row)| match row {
-                    RowState::Free => None,
-                    RowState::AtLower => Some(ActiveRow {
-                        actuator,
-                        bound: "lower",
-                    }),
-                    RowState::AtUpper => Some(ActiveRow {
-                        actuator,
-                        bound: "upper",
-                    }),
-                }),
-        )
+        s.collect_seq(self.healthy.iter().zip(self.rows).filter_map(|(&actuator, row)| match row {
+            RowState::Free => None,
+            RowState::AtLower => Some(ActiveRow { actuator, bound: "lower" }),
+            RowState::AtUpper => Some(ActiveRow { actuator, bound: "upper" }),
+        }))
     }
 }
 
@@ -934,10 +845,7 @@ fn array(items: Value, len: Option<usize>, description: &str) -> Value {
 /// A closed object: every property required, no others allowed.
 fn object(description: &str, properties: Vec<(&str, Value)>) -> Value {
     let required: Vec<&str> = properties.iter().map(|(k, _)| *k).collect();
-    let properties: serde_json::Map<String, Value> = properties
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect();
+    let properties: serde_json::Map<String, Value> = properties.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
     json!({
         "type": "object",
         "description": description,
@@ -961,13 +869,7 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
     let names = info.output_names.join(", ");
     let time = || number("simulation time, s from the start of the run");
     let outputs = |what: &str| array(number(""), Some(n), &format!("{what}, in order: {names}"));
-    let per_actuator = |items: Value, what: &str| {
-        array(
-            items,
-            Some(m),
-            &format!("{what}, one per actuator (actuator j at index j − 1)"),
-        )
-    };
+    let per_actuator = |items: Value, what: &str| array(items, Some(m), &format!("{what}, one per actuator (actuator j at index j − 1)"));
     let tracking = object(
         &format!(
             "Output tracking at a control step. output, reference and error have one \
@@ -985,10 +887,7 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
         "Actuator effort at a control step",
         vec![
             ("t", time()),
-            (
-                "command",
-                per_actuator(number(""), "the bank's total command τ_c"),
-            ),
+            ("command", per_actuator(number(""), "the bank's total command τ_c")),
             (
                 "applied",
                 per_actuator(
@@ -1001,20 +900,14 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
                 "clipped",
                 json!({ "type": "boolean", "description": "the plant clipped a healthy actuator's command" }),
             ),
-            (
-                "force_error",
-                number("‖B (τ_applied − τ_command)‖ over healthy actuators"),
-            ),
+            ("force_error", number("‖B (τ_applied − τ_command)‖ over healthy actuators")),
         ],
     );
     let failures = object(
         "Actuator failure indicators at a control step",
         vec![
             ("t", time()),
-            (
-                "failed",
-                per_actuator(json!({ "type": "boolean" }), "σ_j: actuator j has failed"),
-            ),
+            ("failed", per_actuator(json!({ "type": "boolean" }), "σ_j: actuator j has failed")),
         ],
     );
     let row = |what: &str| array(number(""), None, what);
@@ -1029,17 +922,10 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
                     object(
                         "one failure pattern's compensator",
                         vec![
-                            (
-                                "name",
-                                json!({ "type": "string", "description": "pattern name" }),
-                            ),
+                            ("name", json!({ "type": "string", "description": "pattern name" })),
                             (
                                 "healthy",
-                                array(
-                                    integer(""),
-                                    None,
-                                    "the pattern's healthy actuators, 1-based, one per row",
-                                ),
+                                array(integer(""), None, "the pattern's healthy actuators, 1-based, one per row"),
                             ),
                             ("chi", array(number(""), None, "χ_ij, one per healthy row")),
                             (
@@ -1079,24 +965,15 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
                 "latency_ns",
                 integer("wall-clock ns spent in allocation at this step (all compensators)"),
             ),
-            (
-                "clarabel_solves",
-                integer("QP solves at this step that needed Clarabel"),
-            ),
-            (
-                "fallbacks",
-                integer("QP solves at this step that fell back"),
-            ),
+            ("clarabel_solves", integer("QP solves at this step that needed Clarabel")),
+            ("fallbacks", integer("QP solves at this step that fell back")),
             (
                 "patterns",
                 array(
                     object(
                         "one failure pattern's allocation",
                         vec![
-                            (
-                                "name",
-                                json!({ "type": "string", "description": "pattern name" }),
-                            ),
+                            ("name", json!({ "type": "string", "description": "pattern name" })),
                             (
                                 "active",
                                 array(
@@ -1104,24 +981,14 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
                                         "a row at a bound",
                                         vec![
                                             ("actuator", integer("actuator number, 1-based")),
-                                            (
-                                                "bound",
-                                                json!({ "type": "string", "enum": ["lower", "upper"] }),
-                                            ),
+                                            ("bound", json!({ "type": "string", "enum": ["lower", "upper"] })),
                                         ],
                                     ),
                                     None,
                                     "the rows at a bound (the active set)",
                                 ),
                             ),
-                            (
-                                "command",
-                                array(
-                                    number(""),
-                                    None,
-                                    "the compensator's command on its healthy rows",
-                                ),
-                            ),
+                            ("command", array(number(""), None, "the compensator's command on its healthy rows")),
                         ],
                     ),
                     Some(info.patterns.len()),
@@ -1192,8 +1059,7 @@ impl OwnedStep {
         self.allocation_ns = view.allocation_ns;
         self.clarabel_solves = view.clarabel_solves;
         self.fallbacks = view.fallbacks;
-        self.patterns
-            .resize_with(view.patterns.len(), OwnedPattern::default);
+        self.patterns.resize_with(view.patterns.len(), OwnedPattern::default);
         for (dst, src) in self.patterns.iter_mut().zip(view.patterns) {
             copy_into(&mut dst.chi, src.chi);
             copy_into(&mut dst.theta, src.theta);
@@ -1425,28 +1291,21 @@ mod tests {
 
     fn read(path: &Path) -> Read {
         let bytes = fs::read(path).unwrap();
-        let summary = ::mcap::Summary::read(&bytes)
-            .unwrap()
-            .expect("a summary section");
+        let summary = ::mcap::Summary::read(&bytes).unwrap().expect("a summary section");
         let mut channels = HashMap::new();
         for ch in summary.channels.values() {
             let schema = ch.schema.as_ref().expect("every channel has a schema");
             let doc: Value = serde_json::from_slice(&schema.data).expect("schema is JSON");
-            channels.insert(
-                ch.topic.clone(),
-                (schema.encoding.clone(), doc, ch.message_encoding.clone()),
-            );
+            channels.insert(ch.topic.clone(), (schema.encoding.clone(), doc, ch.message_encoding.clone()));
         }
         let mut messages: HashMap<String, Vec<_>> = HashMap::new();
         for m in ::mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
             let v: Value = serde_json::from_slice(&m.data).expect("message is JSON");
-            messages.entry(m.channel.topic.clone()).or_default().push((
-                m.sequence,
-                m.log_time,
-                m.publish_time,
-                v,
-            ));
+            messages
+                .entry(m.channel.topic.clone())
+                .or_default()
+                .push((m.sequence, m.log_time, m.publish_time, v));
         }
         Read {
             summary,
@@ -1477,9 +1336,7 @@ mod tests {
     /// A validator for the subset of JSON Schema the recorder emits. Keywords outside the
     /// subset are rejected, so the schema cannot say something this check ignores.
     fn validate(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
-        let s = schema
-            .as_object()
-            .ok_or_else(|| format!("{at}: schema is not an object"))?;
+        let s = schema.as_object().ok_or_else(|| format!("{at}: schema is not an object"))?;
         for key in s.keys() {
             let known = [
                 "$schema",
@@ -1515,9 +1372,7 @@ mod tests {
             return Err(format!("{at}: expected {ty}, got {v}"));
         }
         if let Some(values) = s.get("enum") {
-            let values = values
-                .as_array()
-                .ok_or(format!("{at}: enum is not an array"))?;
+            let values = values.as_array().ok_or(format!("{at}: enum is not an array"))?;
             if !values.contains(v) {
                 return Err(format!("{at}: {v} is not one of {values:?}"));
             }
@@ -1525,19 +1380,12 @@ mod tests {
         if let Some(o) = v.as_object() {
             let empty = serde_json::Map::new();
             let props = match s.get("properties") {
-                Some(p) => p
-                    .as_object()
-                    .ok_or(format!("{at}: properties not an object"))?,
+                Some(p) => p.as_object().ok_or(format!("{at}: properties not an object"))?,
                 None => &empty,
             };
             if let Some(req) = s.get("required") {
-                for r in req
-                    .as_array()
-                    .ok_or(format!("{at}: required not an array"))?
-                {
-                    let r = r
-                        .as_str()
-                        .ok_or(format!("{at}: required entry not a string"))?;
+                for r in req.as_array().ok_or(format!("{at}: required not an array"))? {
+                    let r = r.as_str().ok_or(format!("{at}: required entry not a string"))?;
                     if !o.contains_key(r) {
                         return Err(format!("{at}: missing required field `{r}`"));
                     }
@@ -1550,9 +1398,7 @@ mod tests {
                         return Err(format!("{at}: field `{k}` is not in the schema"));
                     }
                 }
-                Some(other) => {
-                    return Err(format!("{at}: unsupported additionalProperties {other}"))
-                }
+                Some(other) => return Err(format!("{at}: unsupported additionalProperties {other}")),
             }
             for (k, sub) in props {
                 if let Some(x) = o.get(k) {
@@ -1599,19 +1445,13 @@ mod tests {
             assert_eq!(message_encoding, "json", "{topic}");
             let msgs = &r.messages[topic];
             assert_eq!(msgs.len(), expected.len(), "{topic}");
-            for (i, ((seq, log_time, publish_time, m), &step)) in
-                msgs.iter().zip(&expected).enumerate()
-            {
+            for (i, ((seq, log_time, publish_time, m), &step)) in msgs.iter().zip(&expected).enumerate() {
                 assert_eq!(*seq as usize, i, "{topic}");
                 assert_eq!(log_time, publish_time, "{topic}");
                 assert!(!has_null(m), "{topic}: null in {m}");
                 let t = m["t"].as_f64().expect("t is a number");
                 assert_eq!((t * 1e9).round() as u64, *log_time, "{topic}");
-                assert_eq!(
-                    *log_time,
-                    (step as f64 * TS * 1e9).round() as u64,
-                    "{topic}"
-                );
+                assert_eq!(*log_time, (step as f64 * TS * 1e9).round() as u64, "{topic}");
             }
         }
         let stats = r.summary.stats.as_ref().unwrap();
@@ -1751,10 +1591,7 @@ mod tests {
             al["patterns"][1]["active"],
             json!([{"actuator": 1, "bound": "lower"}, {"actuator": 2, "bound": "upper"}])
         );
-        assert_eq!(
-            al["patterns"][1]["command"],
-            json!(fake.patterns[1].command)
-        );
+        assert_eq!(al["patterns"][1]["command"], json!(fake.patterns[1].command));
     }
 
     #[test]
@@ -1794,16 +1631,8 @@ mod tests {
     fn non_finite_value_fails_and_leaves_nothing() {
         type Poison = fn(&mut Fake);
         let cases: [(&str, Poison, &[&str]); 5] = [
-            (
-                "tracking",
-                |f| f.output[1] = f64::NAN,
-                &["/tracking", "output[1]", "NaN"],
-            ),
-            (
-                "effort",
-                |f| f.applied[0] = f64::INFINITY,
-                &["/effort", "applied[0]", "inf"],
-            ),
+            ("tracking", |f| f.output[1] = f64::NAN, &["/tracking", "output[1]", "NaN"]),
+            ("effort", |f| f.applied[0] = f64::INFINITY, &["/effort", "applied[0]", "inf"]),
             (
                 "theta",
                 |f| f.patterns[1].theta[3] = f64::NEG_INFINITY,
@@ -1870,11 +1699,7 @@ mod tests {
         for k in 0..10 {
             Fake::new(k, &info).with_view(|v| rec.step(v)).unwrap();
         }
-        assert_eq!(
-            dir.entries().len(),
-            1,
-            "the temporary file exists while recording"
-        );
+        assert_eq!(dir.entries().len(), 1, "the temporary file exists while recording");
         assert!(!path.exists());
         drop(rec);
         assert!(dir.entries().is_empty(), "left {:?}", dir.entries());

@@ -155,10 +155,7 @@ impl Session for SvgSession {
         let decimation = Decimator::new(info, record_period).map_err(other)?;
         let shape = Shape::new(info).map_err(other)?;
         if !(info.duration.is_finite() && info.duration > 0.0) {
-            return Err(other(format!(
-                "duration must be positive and finite, got {}",
-                info.duration
-            )));
+            return Err(other(format!("duration must be positive and finite, got {}", info.duration)));
         }
         let file = AtomicFile::create(target)?;
         let len = Layout::of(info).len();
@@ -224,9 +221,7 @@ impl Session for SvgSession {
             t0,
             t1,
         };
-        let svg = figure
-            .render()
-            .map_err(|m| RecordError::Other(format!("{}: {m}", self.target)))?;
+        let svg = figure.render().map_err(|m| RecordError::Other(format!("{}: {m}", self.target)))?;
         self.file.write(svg.as_bytes())?;
         self.file.commit()
     }
@@ -237,16 +232,9 @@ fn check_finite(view: &StepView<'_>, info: &RunInfo) -> Result<(), String> {
     if !view.t.is_finite() {
         return Err(non_finite("field `t`", view.t, view));
     }
-    let named = |field: &str, values: &[f64], names: &dyn Fn(usize) -> String| match values
-        .iter()
-        .position(|v| !v.is_finite())
-    {
+    let named = |field: &str, values: &[f64], names: &dyn Fn(usize) -> String| match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(i) => Err(non_finite(
-            &format!("field `{field}[{i}]` ({})", names(i)),
-            values[i],
-            view,
-        )),
+        Some(i) => Err(non_finite(&format!("field `{field}[{i}]` ({})", names(i)), values[i], view)),
     };
     let output = |i: usize| info.output_names[i].clone();
     named("output", view.output, &output)?;
@@ -256,16 +244,10 @@ fn check_finite(view: &StepView<'_>, info: &RunInfo) -> Result<(), String> {
     }
     named("applied", view.applied, &|j| format!("u{}", j + 1))?;
     for (p, pv) in info.patterns.iter().zip(view.patterns) {
-        named(&format!("patterns.{}.chi", p.name), pv.chi, &|r| {
-            format!("u{}", p.healthy[r] + 1)
-        })?;
+        named(&format!("patterns.{}.chi", p.name), pv.chi, &|r| format!("u{}", p.healthy[r] + 1))?;
         let mean = chi_mean(pv.chi);
         if !mean.is_finite() {
-            return Err(non_finite(
-                &format!("the mean χ of pattern `{}`", p.name),
-                mean,
-                view,
-            ));
+            return Err(non_finite(&format!("the mean χ of pattern `{}`", p.name), mean, view));
         }
     }
     Ok(())
@@ -400,11 +382,7 @@ impl Failures {
 
     fn close(&mut self, t: f64) {
         if let Some((start, actuators)) = self.open.take() {
-            self.windows.push(Window {
-                start,
-                end: t,
-                actuators,
-            });
+            self.windows.push(Window { start, end: t, actuators });
         }
     }
 }
@@ -422,8 +400,7 @@ const GAP: f64 = 18.0;
 const BOTTOM: f64 = 50.0;
 
 const PALETTE: [&str; 10] = [
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf",
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
 ];
 const REFERENCE: &str = "#222222";
 const REFERENCE_DASH: &str = "6 4";
@@ -431,8 +408,7 @@ const REFERENCE_DASH: &str = "6 4";
 const STYLES: [Option<&str>; 4] = [None, Some("7 4"), Some("9 3 2 3"), Some("2 3")];
 
 fn dash_attr(dash: Option<&str>) -> String {
-    dash.map(|d| format!(" stroke-dasharray=\"{d}\""))
-        .unwrap_or_default()
+    dash.map(|d| format!(" stroke-dasharray=\"{d}\"")).unwrap_or_default()
 }
 const FAILURE_FILL: &str = "#fbdcd8";
 const FAILURE_TEXT: &str = "#a93226";
@@ -494,10 +470,7 @@ impl Scale {
         // a tolerance, so that an exact power of ten is its own decade bound
         let lo = (lo.max(ERROR_FLOOR).log10() + 1e-9).floor() as i32;
         let hi = (hi.max(ERROR_FLOOR).log10() - 1e-9).ceil() as i32;
-        Scale::Log {
-            lo,
-            hi: hi.max(lo + 1),
-        }
+        Scale::Log { lo, hi: hi.max(lo + 1) }
     }
 
     /// Fraction of the panel height from the bottom.
@@ -517,15 +490,8 @@ impl Scale {
                 (lo..=hi)
                     .filter(|k| k.rem_euclid(step) == 0)
                     .map(|k| {
-                        let exp = if k < 0 {
-                            format!("\u{2212}{}", -k)
-                        } else {
-                            k.to_string()
-                        };
-                        (
-                            10f64.powi(k),
-                            format!("10<tspan dy=\"-5\" font-size=\"8\">{exp}</tspan>"),
-                        )
+                        let exp = if k < 0 { format!("\u{2212}{}", -k) } else { k.to_string() };
+                        (10f64.powi(k), format!("10<tspan dy=\"-5\" font-size=\"8\">{exp}</tspan>"))
                     })
                     .collect()
             }
@@ -615,10 +581,7 @@ fn coord(out: &mut String, v: f64, decimals: usize) {
     let start = out.len();
     let _ = write!(out, "{v:.decimals$}");
     if out[start..].contains('.') {
-        let trimmed = out[start..]
-            .trim_end_matches('0')
-            .trim_end_matches('.')
-            .len();
+        let trimmed = out[start..].trim_end_matches('0').trim_end_matches('.').len();
         out.truncate(start + trimmed);
     }
     if &out[start..] == "-0" {
@@ -761,10 +724,7 @@ impl Figure<'_> {
             esc(&info.scenario),
             esc(&info.allocation)
         );
-        let _ = writeln!(
-            o,
-            "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"white\"/>"
-        );
+        let _ = writeln!(o, "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"white\"/>");
         let _ = writeln!(
             o,
             "<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-size=\"16\" \
@@ -848,10 +808,7 @@ impl Figure<'_> {
                 for &(t, v) in &points[line.series] {
                     let (x, y) = (axis.x(t), y_of(v));
                     if !(x.is_finite() && y.is_finite()) {
-                        return Err(format!(
-                            "cannot plot `{}` at t = {t} s: value {v} is out of range",
-                            line.label
-                        ));
+                        return Err(format!("cannot plot `{}` at t = {t} s: value {v} is out of range", line.label));
                     }
                     point.clear();
                     coord(&mut point, x, 1);
@@ -880,11 +837,7 @@ impl Figure<'_> {
                 coord(&mut o, y, 2);
                 o.push_str("\" y2=\"");
                 coord(&mut o, y, 2);
-                let _ = write!(
-                    o,
-                    "\" stroke=\"{FRAME}\"/>\n<text x=\"{}\" y=\"",
-                    LEFT - 7.0
-                );
+                let _ = write!(o, "\" stroke=\"{FRAME}\"/>\n<text x=\"{}\" y=\"", LEFT - 7.0);
                 coord(&mut o, y + 4.0, 2);
                 let _ = writeln!(o, "\" text-anchor=\"end\">{label}</text>");
             }
@@ -895,19 +848,11 @@ impl Figure<'_> {
                 coord(&mut o, x, 2);
                 o.push_str("\" x2=\"");
                 coord(&mut o, x, 2);
-                let _ = writeln!(
-                    o,
-                    "\" y1=\"{bottom}\" y2=\"{}\" stroke=\"{FRAME}\"/>",
-                    bottom + 4.0
-                );
+                let _ = writeln!(o, "\" y1=\"{bottom}\" y2=\"{}\" stroke=\"{FRAME}\"/>", bottom + 4.0);
                 if last_panel {
                     o.push_str("<text x=\"");
                     coord(&mut o, x, 2);
-                    let _ = writeln!(
-                        o,
-                        "\" y=\"{}\" text-anchor=\"middle\">{label}</text>",
-                        bottom + 17.0
-                    );
+                    let _ = writeln!(o, "\" y=\"{}\" text-anchor=\"middle\">{label}</text>", bottom + 17.0);
                 }
             }
             let _ = writeln!(
@@ -966,9 +911,7 @@ mod tests {
         let mut rest = s;
         while let Some(i) = rest.find('&') {
             out.push_str(&rest[..i]);
-            let end = rest[i..]
-                .find(';')
-                .ok_or(format!("unterminated entity at {at}"))?;
+            let end = rest[i..].find(';').ok_or(format!("unterminated entity at {at}"))?;
             let ent = &rest[i + 1..i + end];
             let c = match ent {
                 "amp" => '&',
@@ -984,8 +927,7 @@ mod tests {
                     } else {
                         None
                     };
-                    code.and_then(char::from_u32)
-                        .ok_or(format!("bad entity `&{ent};` at {at}"))?
+                    code.and_then(char::from_u32).ok_or(format!("bad entity `&{ent};` at {at}"))?
                 }
             };
             out.push(c);
@@ -1022,14 +964,9 @@ mod tests {
             } else if let Some(c) = rest.strip_prefix("</") {
                 let end = c.find('>').ok_or("unterminated end tag")?;
                 let name = c[..end].trim_end();
-                let open = stack
-                    .pop()
-                    .ok_or(format!("`</{name}>` without a start tag"))?;
+                let open = stack.pop().ok_or(format!("`</{name}>` without a start tag"))?;
                 if elements[open].name != name {
-                    return Err(format!(
-                        "`</{name}>` closes `<{}>` at {pos}",
-                        elements[open].name
-                    ));
+                    return Err(format!("`</{name}>` closes `<{}>` at {pos}", elements[open].name));
                 }
                 pos += 2 + end + 1;
             } else if let Some(c) = rest.strip_prefix('<') {
@@ -1039,9 +976,7 @@ mod tests {
                 if self_closing {
                     body = &body[..body.len() - 1];
                 }
-                let name_end = body
-                    .find(|ch: char| ch.is_whitespace())
-                    .unwrap_or(body.len());
+                let name_end = body.find(|ch: char| ch.is_whitespace()).unwrap_or(body.len());
                 let name = &body[..name_end];
                 if !is_name(name) {
                     return Err(format!("bad element name `{name}` at {pos}"));
@@ -1049,9 +984,7 @@ mod tests {
                 let mut attrs = HashMap::new();
                 let mut a = body[name_end..].trim_start();
                 while !a.is_empty() {
-                    let eq = a
-                        .find('=')
-                        .ok_or(format!("attribute without value at {pos}"))?;
+                    let eq = a.find('=').ok_or(format!("attribute without value at {pos}"))?;
                     let key = a[..eq].trim();
                     if !is_name(key) {
                         return Err(format!("bad attribute name `{key}` at {pos}"));
@@ -1062,9 +995,7 @@ mod tests {
                         .next()
                         .filter(|q| *q == '"' || *q == '\'')
                         .ok_or(format!("unquoted attribute `{key}` at {pos}"))?;
-                    let close = v[1..]
-                        .find(quote)
-                        .ok_or(format!("unterminated attribute `{key}` at {pos}"))?;
+                    let close = v[1..].find(quote).ok_or(format!("unterminated attribute `{key}` at {pos}"))?;
                     let raw = &v[1..1 + close];
                     if raw.contains('<') {
                         return Err(format!("`<` in attribute `{key}` at {pos}"));
@@ -1119,14 +1050,7 @@ mod tests {
     fn check(doc: &str) -> Vec<Element> {
         assert!(!doc.contains("NaN"), "NaN in the SVG");
         assert!(!doc.contains("inf"), "inf in the SVG");
-        for banned in [
-            "<script",
-            "<style",
-            "@import",
-            "href",
-            "<image",
-            "<foreignObject",
-        ] {
+        for banned in ["<script", "<style", "@import", "href", "<image", "<foreignObject"] {
             assert!(!doc.contains(banned), "`{banned}` in the SVG");
         }
         let elements = parse_xml(doc).unwrap_or_else(|e| panic!("malformed SVG: {e}"));
@@ -1150,10 +1074,7 @@ mod tests {
         ] {
             assert!(parse_xml(bad).is_err(), "accepted {bad}");
         }
-        let ok = parse_xml(
-            "<?xml version=\"1.0\"?>\n<svg a='1'><text>x &amp; y<tspan>z</tspan></text></svg>\n",
-        )
-        .unwrap();
+        let ok = parse_xml("<?xml version=\"1.0\"?>\n<svg a='1'><text>x &amp; y<tspan>z</tspan></text></svg>\n").unwrap();
         assert_eq!(ok[1].text, "x & yz");
     }
 
@@ -1174,13 +1095,7 @@ mod tests {
     }
 
     /// Records steps 0..=last, with `tweak` applied to each step's data, and returns the SVG.
-    fn record(
-        info: &RunInfo,
-        dir: &TestDir,
-        record_period: f64,
-        last: u64,
-        tweak: impl Fn(&mut Fake),
-    ) -> String {
+    fn record(info: &RunInfo, dir: &TestDir, record_period: f64, last: u64, tweak: impl Fn(&mut Fake)) -> String {
         let path = dir.0.join("plot.svg");
         let mut rec = SvgPlotRecorder::new(&path, record_period);
         rec.begin(info).unwrap();
@@ -1199,16 +1114,14 @@ mod tests {
     fn frames(elements: &[Element]) -> Vec<&Element> {
         elements
             .iter()
-            .filter(|e| {
-                e.name == "rect" && e.attrs.get("class").map(String::as_str) == Some("frame")
-            })
+            .filter(|e| e.name == "rect" && e.attrs.get("class").map(String::as_str) == Some("frame"))
             .collect()
     }
 
     fn series<'a>(elements: &'a [Element], name: &str) -> &'a Element {
-        let mut found = elements.iter().filter(|e| {
-            e.name == "polyline" && e.attrs.get("data-series").map(String::as_str) == Some(name)
-        });
+        let mut found = elements
+            .iter()
+            .filter(|e| e.name == "polyline" && e.attrs.get("data-series").map(String::as_str) == Some(name));
         let e = found.next().unwrap_or_else(|| panic!("no series `{name}`"));
         assert!(found.next().is_none(), "two series `{name}`");
         e
@@ -1222,10 +1135,7 @@ mod tests {
         let polylines: Vec<&Element> = elements.iter().filter(|e| e.name == "polyline").collect();
         // 2 × (output, reference) + error norm + 3 actuators + 2 patterns
         assert_eq!(polylines.len(), 10);
-        let names: Vec<&str> = polylines
-            .iter()
-            .map(|e| e.attrs["data-series"].as_str())
-            .collect();
+        let names: Vec<&str> = polylines.iter().map(|e| e.attrs["data-series"].as_str()).collect();
         assert_eq!(
             names,
             [
@@ -1247,22 +1157,15 @@ mod tests {
             assert!(n <= 35, "{n}");
         }
         assert_eq!(points_of(series(&elements, "h")).len(), 35);
-        assert!(elements.iter().all(|e| [
-            "svg", "title", "rect", "line", "polyline", "text", "tspan", "g"
-        ]
-        .contains(&e.name.as_str())));
+        assert!(elements
+            .iter()
+            .all(|e| ["svg", "title", "rect", "line", "polyline", "text", "tspan", "g"].contains(&e.name.as_str())));
         // 5 panels, each with a frame of the same x extent
         let frames = frames(&elements);
         assert_eq!(frames.len(), 5);
-        assert!(frames
-            .iter()
-            .all(|f| num(f, "x") == LEFT && num(f, "width") == PLOT_W));
+        assert!(frames.iter().all(|f| num(f, "x") == LEFT && num(f, "width") == PLOT_W));
         // title, labels, legend
-        let texts: Vec<&str> = elements
-            .iter()
-            .filter(|e| e.name == "text")
-            .map(|e| e.text.as_str())
-            .collect();
+        let texts: Vec<&str> = elements.iter().filter(|e| e.name == "text").map(|e| e.text.as_str()).collect();
         assert!(texts.contains(&"demo \u{2014} qp allocation"), "{texts:?}");
         assert!(texts.contains(&"time (s)"));
         assert!(texts.contains(&"mean \u{3c7}"));
@@ -1276,9 +1179,7 @@ mod tests {
         // the reference is dashed, the output is not
         let h = series(&elements, "h");
         assert!(!h.attrs.contains_key("stroke-dasharray"));
-        assert!(series(&elements, "h reference")
-            .attrs
-            .contains_key("stroke-dasharray"));
+        assert!(series(&elements, "h reference").attrs.contains_key("stroke-dasharray"));
     }
 
     #[test]
@@ -1290,9 +1191,7 @@ mod tests {
         let frames = frames(&elements);
         let failures: Vec<&Element> = elements
             .iter()
-            .filter(|e| {
-                e.name == "rect" && e.attrs.get("class").map(String::as_str) == Some("failure")
-            })
+            .filter(|e| e.name == "rect" && e.attrs.get("class").map(String::as_str) == Some("failure"))
             .collect();
         assert_eq!(failures.len(), frames.len(), "one per panel");
         let (t0, t1) = (0.0, 100.0 * TS);
@@ -1300,11 +1199,7 @@ mod tests {
         for (rect, frame) in failures.iter().zip(&frames) {
             let (fx, fw) = (num(frame, "x"), num(frame, "width"));
             let x_of = |t: f64| fx + (t - t0) / (t1 - t0) * fw;
-            assert!(
-                (num(rect, "x") - x_of(start)).abs() < 0.01,
-                "{:?}",
-                rect.attrs
-            );
+            assert!((num(rect, "x") - x_of(start)).abs() < 0.01, "{:?}", rect.attrs);
             let right = num(rect, "x") + num(rect, "width");
             assert!((right - x_of(end)).abs() < 0.02, "{:?}", rect.attrs);
             assert_eq!(num(rect, "y"), num(frame, "y"));
@@ -1372,10 +1267,7 @@ mod tests {
             end,
             actuators: actuators.to_vec(),
         };
-        assert_eq!(
-            f.windows,
-            vec![w(1.0, 2.0, &[0]), w(2.0, 3.0, &[0, 2]), w(4.0, 6.0, &[1])]
-        );
+        assert_eq!(f.windows, vec![w(1.0, 2.0, &[0]), w(2.0, 3.0, &[0, 2]), w(4.0, 6.0, &[1])]);
     }
 
     #[test]
@@ -1400,16 +1292,13 @@ mod tests {
         let x_spike = axis.x(spike as f64 * 0.001);
         // the top-most point of h is the spike; the lowest of u2 too
         let h = points_of(series(&elements, "h"));
-        let top = h
-            .iter()
-            .cloned()
-            .fold((0.0, f64::INFINITY), |a, p| if p.1 < a.1 { p } else { a });
+        let top = h.iter().cloned().fold((0.0, f64::INFINITY), |a, p| if p.1 < a.1 { p } else { a });
         assert!((top.0 - x_spike).abs() < 0.06, "{top:?} vs {x_spike}");
         let u2 = points_of(series(&elements, "u2"));
-        let low = u2.iter().cloned().fold(
-            (0.0, f64::NEG_INFINITY),
-            |a, p| if p.1 > a.1 { p } else { a },
-        );
+        let low = u2
+            .iter()
+            .cloned()
+            .fold((0.0, f64::NEG_INFINITY), |a, p| if p.1 > a.1 { p } else { a });
         assert!((low.0 - x_spike).abs() < 0.06, "{low:?} vs {x_spike}");
     }
 
@@ -1461,9 +1350,7 @@ mod tests {
         let frame = frames(&elements)[2];
         let (top, bottom) = (num(frame, "y"), num(frame, "y") + num(frame, "height"));
         let e = points_of(series(&elements, "error norm"));
-        assert!(e
-            .iter()
-            .all(|&(_, y)| (top - 0.05..=bottom + 0.05).contains(&y)));
+        assert!(e.iter().all(|&(_, y)| (top - 0.05..=bottom + 0.05).contains(&y)));
         // the floor, 1e-9, is the bottom decade; zero and 1e-300 sit on it
         let lowest = e.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
         assert!((lowest - bottom).abs() < 0.06, "{lowest} vs {bottom}");
@@ -1477,11 +1364,7 @@ mod tests {
         assert!((at(0.15) - bottom).abs() < 0.06);
         assert!((at(0.30) - bottom).abs() < 0.06);
         // decade labels, down to 10^−9
-        let texts: Vec<&str> = elements
-            .iter()
-            .filter(|e| e.name == "text")
-            .map(|e| e.text.as_str())
-            .collect();
+        let texts: Vec<&str> = elements.iter().filter(|e| e.name == "text").map(|e| e.text.as_str()).collect();
         assert!(texts.contains(&"10\u{2212}9"), "{texts:?}");
         assert!(texts.contains(&"100"), "{texts:?}");
         assert_eq!(Scale::log(0.0, 0.0).frac(0.0), 0.0);
@@ -1503,30 +1386,13 @@ mod tests {
             let got = nice_step(range, target);
             assert!(close(got, step), "nice_step({range}, {target}) = {got}");
         }
-        let labels = |lo, hi, target| -> Vec<String> {
-            linear_ticks(lo, hi, target)
-                .into_iter()
-                .map(|(_, l)| l)
-                .collect()
-        };
-        assert_eq!(
-            labels(0.0, 200.0, 10),
-            (0..=10).map(|k| (20 * k).to_string()).collect::<Vec<_>>()
-        );
+        let labels = |lo, hi, target| -> Vec<String> { linear_ticks(lo, hi, target).into_iter().map(|(_, l)| l).collect() };
+        assert_eq!(labels(0.0, 200.0, 10), (0..=10).map(|k| (20 * k).to_string()).collect::<Vec<_>>());
         assert_eq!(labels(-0.95, 1.05, 4), ["\u{2212}0.5", "0", "0.5", "1.0"]);
-        assert_eq!(
-            labels(0.0009, 0.0029, 4),
-            ["0.0010", "0.0015", "0.0020", "0.0025"]
-        );
-        assert_eq!(
-            labels(-0.04, 1.04, 5),
-            ["0", "0.2", "0.4", "0.6", "0.8", "1.0"]
-        );
+        assert_eq!(labels(0.0009, 0.0029, 4), ["0.0010", "0.0015", "0.0020", "0.0025"]);
+        assert_eq!(labels(-0.04, 1.04, 5), ["0", "0.2", "0.4", "0.6", "0.8", "1.0"]);
         assert_eq!(labels(0.0, 3e7, 3), ["0", "1e7", "2e7", "3e7"]);
-        assert_eq!(
-            labels(0.0, 3e-6, 3),
-            ["0", "1e\u{2212}6", "2e\u{2212}6", "3e\u{2212}6"]
-        );
+        assert_eq!(labels(0.0, 3e-6, 3), ["0", "1e\u{2212}6", "2e\u{2212}6", "3e\u{2212}6"]);
         let mut s = String::new();
         coord(&mut s, -0.001, 2);
         s.push(' ');
@@ -1545,15 +1411,8 @@ mod tests {
         info.patterns[1].name = "p&q".into();
         let doc = record(&info, &dir, 0.1, 20, |_| {});
         let elements = check(&doc);
-        let texts: Vec<&str> = elements
-            .iter()
-            .filter(|e| e.name == "text")
-            .map(|e| e.text.as_str())
-            .collect();
-        assert!(
-            texts.contains(&"a<b & \"c\" \u{2014} qp allocation"),
-            "{texts:?}"
-        );
+        let texts: Vec<&str> = elements.iter().filter(|e| e.name == "text").map(|e| e.text.as_str()).collect();
+        assert!(texts.contains(&"a<b & \"c\" \u{2014} qp allocation"), "{texts:?}");
         assert!(texts.contains(&"x'<y> reference"));
         series(&elements, "pattern p&q");
     }
@@ -1562,26 +1421,10 @@ mod tests {
     fn non_finite_value_fails_and_leaves_no_file() {
         type Poison = fn(&mut Fake);
         let cases: [(&str, Poison, &[&str]); 4] = [
-            (
-                "output",
-                |f| f.output[1] = f64::NAN,
-                &["output[1]", "theta", "NaN"],
-            ),
-            (
-                "error",
-                |f| f.error_norm = f64::INFINITY,
-                &["error_norm", "inf"],
-            ),
-            (
-                "applied",
-                |f| f.applied[2] = f64::NEG_INFINITY,
-                &["applied[2]", "u3"],
-            ),
-            (
-                "chi",
-                |f| f.chi[1][1] = f64::NAN,
-                &["a3_failed", "chi[1]", "u2"],
-            ),
+            ("output", |f| f.output[1] = f64::NAN, &["output[1]", "theta", "NaN"]),
+            ("error", |f| f.error_norm = f64::INFINITY, &["error_norm", "inf"]),
+            ("applied", |f| f.applied[2] = f64::NEG_INFINITY, &["applied[2]", "u3"]),
+            ("chi", |f| f.chi[1][1] = f64::NAN, &["a3_failed", "chi[1]", "u2"]),
         ];
         for (name, poison, needles) in cases {
             let dir = TestDir::new("svg", &format!("non_finite_{name}"));
@@ -1615,11 +1458,7 @@ mod tests {
         for k in 0..10 {
             Fake::new(k, &info).with_view(|v| rec.step(v)).unwrap();
         }
-        assert_eq!(
-            dir.entries().len(),
-            1,
-            "the temporary file exists while recording"
-        );
+        assert_eq!(dir.entries().len(), 1, "the temporary file exists while recording");
         drop(rec);
         assert!(dir.entries().is_empty(), "left {:?}", dir.entries());
 
