@@ -31,7 +31,7 @@ thesis = ["ch4_lock_in_place", "ch4_sinusoidal", "ch4_sinusoidal_tuned", "ch6_lo
           "ch6_square_constant_basis", "ch6_square_wave_basis", "ch6_square_constant_basis_tuned", "ch6_square_wave_basis_tuned"]
 limited = [("ch6_lock_in_place_limited", "ch6_lock_in_place_limited_uniform"), ("ch4_lock_in_place_limited", "ch4_lock_in_place_limited_uniform")]
 runs = {n: compare(n) for n in thesis + [x for pair in limited for x in pair] + ["ch6_lock_in_place_rate_limited"]}
-local = {n: local_map_variant(n) for n, _ in limited}
+local = {n: local_map_variant(n) for n, _ in limited + [("ch6_lock_in_place_rate_limited", None)]}
 
 print("### Thesis scenarios: per segment, peak error → peak over the segment's last 10 % (final sample)\n")
 print("| scenario | allocation | segments | RMS | estimates in boxes |")
@@ -62,6 +62,5 @@ for n, u in limited:
 print("\n### Rate limits (ch6_lock_in_place_rate_limited: ±150 N and 500 N/s)\n")
 print("| allocation | RMS | peak | clipped steps | force lost to clipping (RMS) |")
 print("|---|---|---|---|---|")
-for k in ("fixed", "qp"):
-    s = runs["ch6_lock_in_place_rate_limited"][k]
-    print(f"| {k} | {g(s['tracking']['rms'])} | {g(s['tracking']['peak'])} | {100*s['saturation_fraction']:.2f} % | {g(s['force_error_rms'])} |")
+for label, s in (("fixed select", runs["ch6_lock_in_place_rate_limited"]["fixed"]), ("QP", runs["ch6_lock_in_place_rate_limited"]["qp"]), ("QP, rows from the local map", local["ch6_lock_in_place_rate_limited"]["qp"])):
+    print(f"| {label} | {g(s['tracking']['rms'])} | {g(s['tracking']['peak'])} | {100*s['saturation_fraction']:.2f} % | {g(s['force_error_rms'])} |")
