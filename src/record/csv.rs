@@ -48,10 +48,9 @@
 //! ([`super::svg`]) uses them.
 
 use std::fmt::Write as _;
-use std::fs::{self, File, OpenOptions};
+use std::fs::{self, File};
 use std::io::{BufWriter, Write as _};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::{RecordError, Recorder, RunInfo, StepView};
 
@@ -365,9 +364,6 @@ impl Shape {
     }
 }
 
-/// Distinguishes the temporary files of several recorders in one process.
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
 /// A temporary file next to its target, renamed onto it by [`AtomicFile::commit`]; removed
 /// when dropped uncommitted.
 pub(super) struct AtomicFile {
@@ -381,34 +377,7 @@ impl AtomicFile {
     /// Creates `<target>.tmp-<pid>-<n>` (never an existing file), and the target's directory
     /// if needed.
     pub(super) fn create(target: &Path) -> Result<Self, RecordError> {
-        let file_name = target
-            .file_name()
-            .ok_or_else(|| RecordError::Other(format!("{}: not a file path", target.display())))?;
-        let dir = match target.parent() {
-            Some(d) if !d.as_os_str().is_empty() => {
-                fs::create_dir_all(d).map_err(|source| RecordError::Io {
-                    path: d.display().to_string(),
-                    source,
-                })?;
-                d.to_path_buf()
-            }
-            _ => PathBuf::from("."),
-        };
-        let mut tmp_name = file_name.to_os_string();
-        tmp_name.push(format!(
-            ".tmp-{}-{}",
-            std::process::id(),
-            TMP_COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let tmp = dir.join(tmp_name);
-        let file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(|source| RecordError::Io {
-                path: tmp.display().to_string(),
-                source,
-            })?;
+        let (tmp, file) = super::file::create_temp(target)?;
         Ok(AtomicFile {
             target: target.to_path_buf(),
             tmp,
@@ -433,15 +402,9 @@ impl AtomicFile {
     pub(super) fn commit(mut self) -> Result<(), RecordError> {
         let out = self.out.take().expect("the file is open until committed");
         let file = out.into_inner().map_err(|e| self.io(e.into_error()))?;
-        file.sync_all().map_err(|e| self.io(e))?;
-        drop(file);
-        fs::rename(&self.tmp, &self.target).map_err(|source| RecordError::Io {
-            path: format!("{} -> {}", self.tmp.display(), self.target.display()),
-            source,
-        })?;
+        super::file::persist(file, &self.tmp, &self.target)?;
         // renamed: nothing left to remove
         self.tmp = PathBuf::new();
-        sync_parent_dir(&self.target);
         Ok(())
     }
 }
@@ -454,22 +417,6 @@ impl Drop for AtomicFile {
             let _ = fs::remove_file(&self.tmp);
         }
     }
-}
-
-/// Makes the rename durable where the platform allows syncing a directory; best effort.
-fn sync_parent_dir(path: &Path) {
-    #[cfg(unix)]
-    {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        if let Ok(d) = File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = path;
 }
 
 /// What a file recorder does between `begin` and `finish`. Dropping a session discards its

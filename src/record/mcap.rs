@@ -64,10 +64,9 @@
 //! replaced by sentinels.
 
 use std::collections::BTreeMap;
-use std::fs::{self, File, OpenOptions};
+use std::fs::{self, File};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use ::mcap::records::{MessageHeader, Metadata};
 use ::mcap::{Attachment, WriteOptions, Writer};
@@ -84,9 +83,6 @@ const EFFORT: usize = 1;
 const FAILURES: usize = 2;
 const ESTIMATES: usize = 3;
 const ALLOCATION: usize = 4;
-
-/// Distinguishes the temporary files of several recorders in one process.
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 /// Records a run as an MCAP file (see the [module docs](self)).
 pub struct McapRecorder {
@@ -233,34 +229,7 @@ impl McapRecorder {
         };
         let parameters = parameters_metadata(info, self.record_period).map_err(other)?;
 
-        // the temporary file, next to the target so that the final rename stays on one
-        // file system
-        let file_name = self.path.file_name().ok_or_else(|| other("not a file path".to_string()))?;
-        let dir = match self.path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => {
-                fs::create_dir_all(d).map_err(|source| RecordError::Io {
-                    path: d.display().to_string(),
-                    source,
-                })?;
-                d.to_path_buf()
-            }
-            _ => PathBuf::from("."),
-        };
-        let mut tmp_name = file_name.to_os_string();
-        tmp_name.push(format!(
-            ".tmp-{}-{}",
-            std::process::id(),
-            TMP_COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let tmp = dir.join(tmp_name);
-        let file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(|source| RecordError::Io {
-                path: tmp.display().to_string(),
-                source,
-            })?;
+        let (tmp, file) = super::file::create_temp(&self.path)?;
         // from here on, the Open owns the temporary file: on error the caller's abort()
         // removes it
         let writer = WriteOptions::new().library("afc").profile("").create(BufWriter::new(file));
@@ -333,19 +302,11 @@ impl McapRecorder {
             path: target.clone(),
             source,
         })?;
-        let tmp_str = open.tmp.display().to_string();
-        let io = |source| RecordError::Io {
-            path: tmp_str.clone(),
-            source,
-        };
-        let file = buffered.into_inner().map_err(|e| io(e.into_error()))?;
-        file.sync_all().map_err(io)?;
-        drop(file);
-        fs::rename(&open.tmp, &self.path).map_err(|source| RecordError::Io {
-            path: format!("{} -> {target}", open.tmp.display()),
-            source,
+        let file = buffered.into_inner().map_err(|e| RecordError::Io {
+            path: open.tmp.display().to_string(),
+            source: e.into_error(),
         })?;
-        sync_parent_dir(&self.path);
+        super::file::persist(file, &open.tmp, &self.path)?;
         self.state = State::Done;
         Ok(())
     }
@@ -393,22 +354,6 @@ fn discard(mut open: Open) {
     // dropping the writer flushes what it can into the file and closes it; errors are moot
     drop(open.sink.writer.take());
     let _ = fs::remove_file(&open.tmp);
-}
-
-/// Makes the rename durable where the platform allows syncing a directory; best effort.
-fn sync_parent_dir(path: &Path) {
-    #[cfg(unix)]
-    {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        if let Ok(d) = File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = path;
 }
 
 fn fmt_actuators(indices: &[usize]) -> String {

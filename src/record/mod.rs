@@ -3,6 +3,7 @@
 //! the run.
 
 pub mod csv;
+mod file;
 pub mod mcap;
 pub mod svg;
 
