@@ -1,4 +1,11 @@
-//! One control step of the ch. 6 bank, fixed against QP allocation, and whole-run throughput.
+//! One control step of a bank, fixed against QP allocation, and whole-run throughput.
+//!
+//! Banks: ch. 6 (three patterns) and the helicopter's full banks of ch. 8 — `ch8_full_bank` and
+//! `ch8_full_bank_limited` (299 patterns) and `ch8_leg_units` (42). For ch. 8 the failure and
+//! the mass change are moved from 50 s to [`CH8_EVENT_S`] and the state is frozen
+//! [`CH8_AFTER_EVENT_S`] later (a warm-up of 50 s of a 299-pattern bank would dominate the
+//! bench's run time); in the limited bank many compensators then have rows at a bound (the
+//! count is printed). `step/<scenario>/{fixed,qp_auto,qp_clarabel}` as below.
 //!
 //! Scenario `ch6_lock_in_place_limited` (built in): three patterns (no failure, τ1 failed, τ2
 //! failed), limits ±150 N; τ1 is stuck at 20 N over [50, 100) s and τ2 locks at −30 N from
@@ -34,6 +41,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 const SCENARIO: &str = "ch6_lock_in_place_limited";
+/// ch. 8 step benches: the failure and the mass change at this time (s) …
+const CH8_EVENT_S: f64 = 1.0;
+/// … and the state frozen this long after it (s).
+const CH8_AFTER_EVENT_S: f64 = 1.0;
 /// Simulated time at which the state is frozen for the per-step benchmark: 2 s after the τ2
 /// lock, where the QP holds τ2 at its +150 N bound (auto: Clarabel on part of the three
 /// compensators' solves, the rest closed form; the counts are printed).
@@ -77,8 +88,75 @@ fn any_row_at_bound(sim: &Simulation) -> bool {
     (0..sim.bank.len()).any(|i| sim.bank.view(i).rows.iter().any(|r| r.is_active()))
 }
 
-fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
-    let sc = scenario_with_duration(STATE_AT_S);
+/// A step-bench case: the scenario, shortened to the frozen state's time.
+struct Case {
+    scenario: &'static str,
+    /// `Some(t)`: every failure and parameter change moved to t (s)
+    events_at: Option<f64>,
+    state_at: f64,
+    /// the state saturates: a row at a bound (QP), a command beyond the limits (fixed)
+    saturates: bool,
+    modes: &'static [(&'static str, Overrides)],
+}
+
+const ALL_MODES: &[(&str, Overrides)] = &[("fixed", FIXED), ("qp_auto", QP_AUTO), ("qp_clarabel", QP_CLARABEL)];
+const FAST_MODES: &[(&str, Overrides)] = &[("fixed", FIXED), ("qp_auto", QP_AUTO)];
+
+const CASES: &[Case] = &[
+    Case {
+        scenario: SCENARIO,
+        events_at: None,
+        state_at: STATE_AT_S,
+        saturates: true,
+        modes: ALL_MODES,
+    },
+    Case {
+        scenario: "ch8_full_bank",
+        events_at: Some(CH8_EVENT_S),
+        state_at: CH8_EVENT_S + CH8_AFTER_EVENT_S,
+        saturates: false,
+        modes: FAST_MODES,
+    },
+    Case {
+        scenario: "ch8_full_bank_limited",
+        events_at: Some(CH8_EVENT_S),
+        state_at: CH8_EVENT_S + CH8_AFTER_EVENT_S,
+        saturates: true,
+        modes: ALL_MODES,
+    },
+    Case {
+        scenario: "ch8_leg_units",
+        events_at: Some(CH8_EVENT_S),
+        state_at: CH8_EVENT_S + CH8_AFTER_EVENT_S,
+        saturates: false,
+        modes: FAST_MODES,
+    },
+];
+
+fn case_scenario(case: &Case) -> Scenario {
+    let text = builtin::find(case.scenario).expect("built-in scenario");
+    let mut sc = scenario::parse(case.scenario, case.scenario, text).expect("valid scenario");
+    if let Some(t) = case.events_at {
+        for f in &mut sc.file.failures {
+            f.start = t;
+        }
+        for c in &mut sc.file.parameter_changes {
+            c.time = t;
+        }
+    }
+    sc.file.simulation.duration = case.state_at;
+    sc.file.failures.retain(|f| f.start < case.state_at);
+    sc
+}
+
+fn rows_at_bound(sim: &Simulation) -> usize {
+    (0..sim.bank.len())
+        .filter(|&i| sim.bank.view(i).rows.iter().any(|r| r.is_active()))
+        .count()
+}
+
+fn step_fixture(name: &str, case: &Case, ov: Overrides) -> StepFixture {
+    let sc = case_scenario(case);
     let mut built = sc.build(ov).expect("scenario builds");
     let outcome = built.simulation.run(&built.info, &mut []).expect("warm-up run");
     let mut sim = built.simulation;
@@ -113,16 +191,19 @@ fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
     sim.bank.adapt(&sig_reversed);
     let limit = sim.limits.upper.iter().cloned().fold(f64::INFINITY, f64::min);
     eprintln!(
-        "{name}: t = {t:.3} s, τ_c = {:.1?}, |e_a| = {:.3e}, per step: {} QP solves, {} Clarabel, {} fallbacks, {} pinned; rows at a bound: {}",
-        tau.as_slice(),
+        "{name}: t = {t:.3} s, |τ_c|∞ = {:.1}, |e_a| = {:.3e}, per step: {} QP solves, {} Clarabel, {} fallbacks, {} pinned; compensators with a row at a bound: {} of {}",
+        tau.amax(),
         sig.e_a.norm(),
         stats2.qp_solves,
         stats2.clarabel_solves,
         stats2.fallbacks,
         stats2.pinned,
-        any_row_at_bound(&sim)
+        rows_at_bound(&sim),
+        sim.bank.len()
     );
-    if sim.bank.mode() == afc::control::AllocationMode::Qp {
+    if !case.saturates {
+        assert_eq!(stats.fallbacks + stats2.fallbacks, 0, "{name}: fallback solves");
+    } else if sim.bank.mode() == afc::control::AllocationMode::Qp {
         assert!(
             any_row_at_bound(&sim),
             "{name}: no allocation row at a bound: the state does not saturate the QP"
@@ -150,9 +231,16 @@ fn step_fixture(name: &str, ov: Overrides) -> StepFixture {
 }
 
 fn bench_step(c: &mut Criterion) {
-    let mut group = c.benchmark_group("step/ch6");
-    for (name, ov) in [("fixed", FIXED), ("qp_auto", QP_AUTO), ("qp_clarabel", QP_CLARABEL)] {
-        let mut fx = step_fixture(&format!("step/ch6/{name}"), ov);
+    for case in CASES {
+        bench_step_case(c, case);
+    }
+}
+
+fn bench_step_case(c: &mut Criterion, case: &Case) {
+    let label = if case.scenario == SCENARIO { "ch6" } else { case.scenario };
+    let mut group = c.benchmark_group(format!("step/{label}"));
+    for &(name, ov) in case.modes {
+        let mut fx = step_fixture(&format!("step/{label}/{name}"), case, ov);
         let mut k = 0u64;
         let mut clarabel_solves = 0u64;
         group.bench_function(name, |b| {
@@ -172,13 +260,13 @@ fn bench_step(c: &mut Criterion) {
             })
         });
         eprintln!(
-            "step/ch6/{name}: {:.3} Clarabel solves per measured step",
+            "step/{label}/{name}: {:.3} Clarabel solves per measured step",
             clarabel_solves as f64 / k.max(1) as f64
         );
-        if fx.sim.bank.mode() == afc::control::AllocationMode::Qp {
+        if case.saturates && fx.sim.bank.mode() == afc::control::AllocationMode::Qp {
             assert!(
                 any_row_at_bound(&fx.sim),
-                "step/ch6/{name}: the state stopped saturating while measured"
+                "step/{label}/{name}: the state stopped saturating while measured"
             );
         }
     }

@@ -173,7 +173,9 @@ pub struct MetricsRecorder {
     chi_range: Vec<(f64, f64)>,
     chi_final: Vec<f64>,
     theta_range: Vec<Vec<(f64, f64)>>,
-    rho_range: Vec<(f64, f64)>,
+    /// per pattern, per (failed actuator, basis function) of a row: `k·nb + b`
+    rho_range: Vec<Vec<(f64, f64)>>,
+    /// false once a non-finite estimate was seen (the boxes are checked in `summary`)
     inside: Vec<bool>,
     rho_boxes: Vec<Vec<(f64, f64)>>,
 }
@@ -297,12 +299,12 @@ impl MetricsRecorder {
                 rho: if p.failed.is_empty() {
                     None
                 } else {
-                    Some(Range {
-                        min: self.rho_range[i].0,
-                        max: self.rho_range[i].1,
-                    })
+                    let all = self.rho_range[i]
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| (a.0.min(r.0), a.1.max(r.1)));
+                    Some(Range { min: all.0, max: all.1 })
                 },
-                inside_boxes: self.inside[i],
+                inside_boxes: self.inside_boxes(i, &p.failed, info.basis_len),
             })
             .collect();
         Summary {
@@ -336,7 +338,11 @@ impl MetricsRecorder {
                     rms: (self.effort_sq[j] / steps).sqrt(),
                 })
                 .collect(),
-            estimates_inside_boxes: self.inside.iter().all(|&b| b),
+            estimates_inside_boxes: info
+                .patterns
+                .iter()
+                .enumerate()
+                .all(|(i, p)| self.inside_boxes(i, &p.failed, info.basis_len)),
             estimates,
             outputs: Outputs {
                 mcap: None,
@@ -344,6 +350,21 @@ impl MetricsRecorder {
                 csv: None,
             },
         }
+    }
+}
+
+impl MetricsRecorder {
+    /// Whether pattern i's estimates stayed finite and inside their boxes: its ranges inside
+    /// the boxes (an empty range, never widened, is inside).
+    fn inside_boxes(&self, i: usize, failed: &[usize], basis_len: usize) -> bool {
+        let within = |r: (f64, f64), b: (f64, f64)| r.0 >= b.0 && r.1 <= b.1;
+        self.inside[i]
+            && within(self.chi_range[i], (0.0, 1.0))
+            && self.theta_range[i].iter().zip(&self.theta_box).all(|(&r, &b)| within(r, b))
+            && self.rho_range[i]
+                .iter()
+                .enumerate()
+                .all(|(kb, &r)| within(r, self.rho_boxes[failed[kb / basis_len]][kb % basis_len]))
     }
 }
 
@@ -365,7 +386,11 @@ impl Recorder for MetricsRecorder {
         self.chi_range = vec![(f64::INFINITY, f64::NEG_INFINITY); np];
         self.chi_final = vec![0.0; np];
         self.theta_range = vec![vec![(f64::INFINITY, f64::NEG_INFINITY); info.params]; np];
-        self.rho_range = vec![(f64::INFINITY, f64::NEG_INFINITY); np];
+        self.rho_range = info
+            .patterns
+            .iter()
+            .map(|pat| vec![(f64::INFINITY, f64::NEG_INFINITY); pat.failed.len() * info.basis_len])
+            .collect();
         self.inside = vec![true; np];
         self.info = Some(info.clone());
         Ok(())
@@ -409,37 +434,37 @@ impl Recorder for MetricsRecorder {
             }
         }
         self.at_limit += at_limit as u64;
-        let info = self.info.as_ref().expect("begin was called");
-        let p = info.params;
+        let p = self.theta_box.len();
+        // Ranges only (the boxes are checked against them in `summary`): one min/max per
+        // value, in passes the compiler vectorizes. `poison` turns NaN on any NaN or ±∞ value.
         for (i, pv) in v.patterns.iter().enumerate() {
+            let mut poison = 0.0f64;
+            let cr = &mut self.chi_range[i];
             for &c in pv.chi {
-                widen(&mut self.chi_range[i], c);
-                if !(0.0..=1.0).contains(&c) {
-                    self.inside[i] = false;
-                }
+                widen(cr, c);
+                poison += c * 0.0;
             }
             self.chi_final[i] = chi_mean(pv.chi);
-            for (idx, &th) in pv.theta.iter().enumerate() {
-                let l = idx % p.max(1);
-                widen(&mut self.theta_range[i][l], th);
-                let (lo, hi) = self.theta_box[l];
-                if th < lo || th > hi {
-                    self.inside[i] = false;
-                }
-            }
-            let failed = &info.patterns[i].failed;
-            let nb = info.basis_len;
-            let per_row = failed.len() * nb;
-            for (idx, &r) in pv.rho.iter().enumerate() {
-                widen(&mut self.rho_range[i], r);
-                if per_row > 0 {
-                    let k = (idx % per_row) / nb;
-                    let b = idx % nb;
-                    let (lo, hi) = self.rho_boxes[failed[k]][b];
-                    if r < lo || r > hi {
-                        self.inside[i] = false;
+            if p > 0 {
+                let tr = &mut self.theta_range[i];
+                for row in pv.theta.chunks_exact(p) {
+                    for (r, &x) in tr.iter_mut().zip(row) {
+                        widen(r, x);
+                        poison += x * 0.0;
                     }
                 }
+            }
+            let rr = &mut self.rho_range[i];
+            if !rr.is_empty() {
+                for row in pv.rho.chunks_exact(rr.len()) {
+                    for (r, &x) in rr.iter_mut().zip(row) {
+                        widen(r, x);
+                        poison += x * 0.0;
+                    }
+                }
+            }
+            if poison.is_nan() {
+                self.inside[i] = false;
             }
         }
         Ok(())

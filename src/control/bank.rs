@@ -56,6 +56,13 @@
 //! With no bound active both reduce to the weighted pseudo-inverse — the QP bank is then the
 //! fixed `pinv` bank, number for number.
 //!
+//! **Interior shortcut.** With `u_p = 0` the QP's unconstrained minimizer is `u₀ = A_unc d_i`,
+//! the pass-1 map applied to the demand, so when `u₀` lies in the compensator's box it *is*
+//! the QP's solution (no bound active) and the allocator is not called: the step costs one
+//! `h × n` product more than the fixed bank's. This is exact, not a heuristic; it is taken with
+//! solver `auto` and `Solution` rows only (`--solver clarabel` sends every solve to Clarabel).
+//! The allocator's warm start is then left at the last active set it found.
+//!
 //! The limits bind the *total* command, so the compensators allocate in turn, most likely
 //! pattern first (largest mean χ, with a hysteresis of 0.02 so near-ties do not swap places
 //! every step), each into the room the earlier ones
@@ -72,6 +79,46 @@ use afc_allocation::{
 };
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
+
+/// Runs `$body` with `const $N`, `const $P` bound to the robot-sized (n, p) of the thesis's
+/// systems (n ∈ {2, 3}, p ∈ {0, 2, 3, 9}), so the per-row kernels unroll; else `$other`.
+macro_rules! with_robot_sizes {
+    ($n:expr, $p:expr, $N:ident, $P:ident => $body:expr, _ => $other:expr) => {
+        match ($n, $p) {
+            (2, 0) => {
+                const $N: usize = 2;
+                const $P: usize = 0;
+                $body
+            }
+            (2, 2) => {
+                const $N: usize = 2;
+                const $P: usize = 2;
+                $body
+            }
+            (2, 9) => {
+                const $N: usize = 2;
+                const $P: usize = 9;
+                $body
+            }
+            (3, 0) => {
+                const $N: usize = 3;
+                const $P: usize = 0;
+                $body
+            }
+            (3, 2) => {
+                const $N: usize = 3;
+                const $P: usize = 2;
+                $body
+            }
+            (3, 3) => {
+                const $N: usize = 3;
+                const $P: usize = 3;
+                $body
+            }
+            _ => $other,
+        }
+    };
+}
 
 /// How much larger a compensator's mean χ must be than its predecessor's before it takes its
 /// place in the allocation order (QP mode).
@@ -261,6 +308,10 @@ struct QpBank {
     first_step: bool,
     /// u_p = 0 on every actuator
     preferred_is_zero: bool,
+    /// take the interior shortcut (u_p = 0, `Solution` rows, solver `auto`)
+    interior_shortcut: bool,
+    /// mean χ per compensator at this step (scratch of the ordering)
+    mean_chi: Vec<f64>,
 }
 
 /// One compensator's QP allocator and its scratch.
@@ -287,11 +338,14 @@ struct Compensator {
     b_h: DMatrix<f64>,
     b_f: DMatrix<f64>,
     map: LocalMap,
-    mu: DVector<f64>,
-    eta: DMatrix<f64>,
-    phi: DMatrix<f64>,
-    /// basis values of the failed actuators at t, nf × nb
-    fvals: DMatrix<f64>,
+    /// μ_ij (h)
+    mu: Vec<f64>,
+    /// η_ij, row-major h × p (row r contiguous, as θ)
+    eta: Vec<f64>,
+    /// φ_ik,j, row-major h × nf
+    phi: Vec<f64>,
+    /// basis values of the failed actuators at t, row-major nf × nb
+    fvals: Vec<f64>,
     command: DVector<f64>,
     demand: DVector<f64>,
 }
@@ -306,6 +360,8 @@ pub struct Bank {
     boxes: EstimateBoxes,
     comps: Vec<Compensator>,
     allocation: Allocation,
+    /// g_j = e_aᵀ b_j per actuator (m), scratch of [`Bank::adapt`]
+    gains: Vec<f64>,
 }
 
 /// The fixed allocator of one pattern, with the rule's actuator numbers (1-based, global)
@@ -359,6 +415,23 @@ impl Bank {
         }
         if config.theta_box.len() != p || config.theta_init.len() != p {
             return Err(config_error("theta box and initial theta", format!("{p} entries")));
+        }
+        if n > afc_allocation::MAX_N {
+            return Err(config_error(
+                "force dimension",
+                format!("at most {} generalized forces", afc_allocation::MAX_N),
+            ));
+        }
+        if let Some(pat) = patterns.iter().find(|pat| 1 + p + pat.failed.len() > K_MAX) {
+            return Err(config_error(
+                "bank size",
+                format!(
+                    "at most {} unknown parameters and failed actuators per pattern together (pattern {}: {p} + {})",
+                    K_MAX - 1,
+                    pat.name,
+                    pat.failed.len()
+                ),
+            ));
         }
         if config.chi_init.len() != patterns.len() {
             return Err(config_error("chi_init", format!("one value per pattern ({})", patterns.len())));
@@ -433,6 +506,10 @@ impl Bank {
                     rows: *rows,
                     first_step: true,
                     preferred_is_zero: preferred.iter().all(|&p| p == 0.0),
+                    interior_shortcut: preferred.iter().all(|&p| p == 0.0)
+                        && *rows == QpRows::Solution
+                        && settings.solver == afc_allocation::SolverChoice::Auto,
+                    mean_chi: vec![0.0; patterns.len()],
                 }))
             }
         };
@@ -452,10 +529,10 @@ impl Bank {
                 b_h: DMatrix::zeros(n, h),
                 b_f: DMatrix::zeros(n, nf),
                 map: LocalMap::zeros(h, n),
-                mu: DVector::zeros(h),
-                eta: DMatrix::zeros(h, p),
-                phi: DMatrix::zeros(h, nf),
-                fvals: DMatrix::zeros(nf, nb),
+                mu: vec![0.0; h],
+                eta: vec![0.0; h * p],
+                phi: vec![0.0; h * nf],
+                fvals: vec![0.0; nf * nb],
                 command: DVector::zeros(h),
                 demand: DVector::zeros(n),
                 pattern: pat,
@@ -470,6 +547,7 @@ impl Bank {
             config,
             comps,
             allocation,
+            gains: vec![0.0; m],
         };
         bank.project_all();
         Ok(bank)
@@ -570,26 +648,18 @@ impl Bank {
     pub fn adapt(&mut self, sig: &FamilySignals) {
         let dt = self.config.sample_period;
         let (gc, gt, gr) = (self.config.gamma_chi, self.config.gamma_theta, self.config.gamma_rho);
-        let nb = self.nb;
-        for c in self.comps.iter_mut() {
-            for (r, &j) in c.pattern.healthy.iter().enumerate() {
-                let g: f64 = (0..self.n).map(|i| sig.e_a[i] * sig.b[(i, j)]).sum();
-                if g == 0.0 {
-                    continue;
-                }
-                c.chi[r] -= dt * gc * g * c.mu[r];
-                for l in 0..self.p {
-                    c.theta[(l, r)] -= dt * gt * g * c.eta[(r, l)];
-                }
-                for k in 0..c.pattern.failed.len() {
-                    let phi = c.phi[(r, k)];
-                    for b in 0..nb {
-                        c.rho[(k * nb + b, r)] -= dt * gr * g * phi * c.fvals[(k, b)];
-                    }
-                }
-            }
+        let (n, p, nb) = (self.n, self.p, self.nb);
+        // g_j = e_aᵀ b_j depends on the actuator only: once per step, not once per row.
+        let e_a = sig.e_a.as_slice();
+        for (j, g) in self.gains.iter_mut().enumerate() {
+            *g = e_a.iter().zip(&sig.b.as_slice()[j * n..(j + 1) * n]).map(|(e, b)| e * b).sum();
         }
-        self.project_all();
+        let boxes = &self.boxes;
+        let gains = &self.gains;
+        let rates = (dt * gc, dt * gt, dt * gr);
+        for c in self.comps.iter_mut() {
+            with_robot_sizes!(n, p, _N, P => c.adapt_rows(Fixed::<P>, gains, rates, boxes, nb), _ => c.adapt_rows(p, gains, rates, boxes, nb));
+        }
     }
 
     fn project_all(&mut self) {
@@ -611,6 +681,16 @@ impl Bank {
     }
 }
 
+/// Compensator `c` has allocated: its command is gone from the room, and it becomes its
+/// previous command.
+fn take_room(room: &mut Bounds, c: &Compensator, last_command: &mut DVector<f64>) {
+    for (r, &j) in c.pattern.healthy.iter().enumerate() {
+        room.lower[j] -= c.command[r];
+        room.upper[j] -= c.command[r];
+        last_command[r] = c.command[r];
+    }
+}
+
 impl QpBank {
     /// Every compensator allocates in turn, most likely pattern first, into the room the
     /// earlier ones left (see the module docs).
@@ -625,9 +705,12 @@ impl QpBank {
         // ahead only when its mean χ exceeds its predecessor's by ORDER_HYSTERESIS: patterns
         // with (nearly) equal χ would otherwise swap places from step to step, and the room each
         // gets — hence the command — would chatter.
+        for (m, c) in self.mean_chi.iter_mut().zip(comps.iter()) {
+            *m = c.chi.mean();
+        }
         for i in 1..self.order.len() {
             let mut k = i;
-            while k > 0 && comps[self.order[k]].chi.mean() > comps[self.order[k - 1]].chi.mean() + ORDER_HYSTERESIS {
+            while k > 0 && self.mean_chi[self.order[k]] > self.mean_chi[self.order[k - 1]] + ORDER_HYSTERESIS {
                 self.order.swap(k, k - 1);
                 k -= 1;
             }
@@ -653,10 +736,8 @@ impl QpBank {
                 source,
             })?;
             c.evaluate_rows(sig);
-            c.b_h.mul_to(&c.command, &mut c.demand);
-            // Pass 2: QP in the room left, then the rows.
-            qp.b.copy_from(&c.b_h);
-            qp.demand.copy_from(&c.demand);
+            mul_columns(&c.b_h, c.command.as_slice(), c.demand.as_mut_slice());
+            // The box of this compensator: its room, intersected with its rate box.
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
                 let (mut lo, mut hi) = (self.room.lower[j], self.room.upper[j]);
                 if self.rate[j].is_finite() {
@@ -671,13 +752,50 @@ impl QpBank {
                 }
                 qp.bounds.lower[r] = lo;
                 qp.bounds.upper[r] = hi;
+            }
+            stats.qp_solves += 1;
+            // Interior shortcut (exact): with u_p = 0 the unconstrained minimizer of the QP is
+            // u₀ = A_unc d, the pass-1 map applied to the demand. When it lies in the box it is
+            // the QP's solution (the closed form, no bound active), so the allocator's own
+            // factorization of the same Gram matrix is not needed. The null-space part is then
+            // n = τ_unc − u₀. `--solver clarabel` never takes it.
+            if self.interior_shortcut {
+                residual_of_map(&c.map.map, c.demand.as_slice(), c.command.as_slice(), null.as_mut_slice());
+                let inside = (0..null.len()).all(|r| {
+                    let u0 = c.command[r] - null[r];
+                    u0 >= qp.bounds.lower[r] && u0 <= qp.bounds.upper[r]
+                });
+                if inside {
+                    let mut alpha = 1.0f64;
+                    for r in 0..null.len() {
+                        let (u0, nr) = (c.command[r] - null[r], null[r]);
+                        if nr > 0.0 {
+                            alpha = alpha.min((qp.bounds.upper[r] - u0) / nr);
+                        } else if nr < 0.0 {
+                            alpha = alpha.min((qp.bounds.lower[r] - u0) / nr);
+                        }
+                    }
+                    // α = 1: the command is τ_unc itself, bit for bit (the fixed pinv bank's)
+                    if alpha < 1.0 {
+                        let alpha = alpha.max(0.0);
+                        for r in 0..null.len() {
+                            c.command[r] -= (1.0 - alpha) * null[r];
+                        }
+                    }
+                    take_room(&mut self.room, c, last_command);
+                    continue;
+                }
+            }
+            // Pass 2: QP in the room left, then the rows.
+            qp.b.copy_from(&c.b_h);
+            qp.demand.copy_from(&c.demand);
+            for (r, &j) in c.pattern.healthy.iter().enumerate() {
                 qp.preferred[r] = self.preferred[j];
             }
             let sol = qp.solve().map_err(|source| BankError::Allocation {
                 pattern: c.pattern.name.clone(),
                 source,
             })?;
-            stats.qp_solves += 1;
             if sol.clarabel_status.is_some() {
                 stats.clarabel_solves += 1;
             }
@@ -698,8 +816,7 @@ impl QpBank {
                     // parameterization, whose regressors (pass 1) the laws keep. With the
                     // interior solution and all of n fitting, u = τ_unc: the fixed pinv bank.
                     let sol = qp.solution();
-                    null.copy_from(&c.command);
-                    null.gemv(-1.0, &c.map.map, &c.demand, 1.0);
+                    residual_of_map(&c.map.map, c.demand.as_slice(), c.command.as_slice(), null.as_mut_slice());
                     let mut alpha = 1.0f64;
                     for r in 0..null.len() {
                         let (u, nr) = (sol.u[r], null[r]);
@@ -749,50 +866,177 @@ impl QpBank {
                     }
                 }
             }
-            for (r, &j) in c.pattern.healthy.iter().enumerate() {
-                self.room.lower[j] -= c.command[r];
-                self.room.upper[j] -= c.command[r];
-            }
-            last_command.copy_from(&c.command);
+            take_room(&mut self.room, c, last_command);
         }
         self.first_step = false;
         Ok(())
     }
 }
 
+/// `out = B u` for `B` (n × h, column-major) — the robot-sized products of the loop, without
+/// nalgebra's dynamic-size dispatch.
+fn mul_columns(b: &DMatrix<f64>, u: &[f64], out: &mut [f64]) {
+    fn fixed<const N: usize>(b: &[f64], u: &[f64], out: &mut [f64]) {
+        let mut acc = [0.0f64; N];
+        for (col, &x) in b.chunks_exact(N).zip(u) {
+            for i in 0..N {
+                acc[i] += col[i] * x;
+            }
+        }
+        out.copy_from_slice(&acc);
+    }
+    match b.nrows() {
+        2 => fixed::<2>(b.as_slice(), u, out),
+        3 => fixed::<3>(b.as_slice(), u, out),
+        _ => {
+            out.fill(0.0);
+            for (col, &x) in b.as_slice().chunks_exact(b.nrows()).zip(u) {
+                for (o, c) in out.iter_mut().zip(col) {
+                    *o += c * x;
+                }
+            }
+        }
+    }
+}
+
+/// `out = v − A d` for the map `A` (h × n, column-major).
+fn residual_of_map(a: &DMatrix<f64>, d: &[f64], v: &[f64], out: &mut [f64]) {
+    let h = a.nrows();
+    out.copy_from_slice(v);
+    for (col, &di) in a.as_slice().chunks_exact(h).zip(d) {
+        for (o, c) in out.iter_mut().zip(col) {
+            *o -= c * di;
+        }
+    }
+}
+
+/// A size known at compile time ([`Fixed`]) or at run time (`usize`): one kernel serves both,
+/// and with a [`Fixed`] size its loops unroll.
+trait Size: Copy {
+    fn get(self) -> usize;
+}
+#[derive(Clone, Copy)]
+struct Fixed<const K: usize>;
+impl<const K: usize> Size for Fixed<K> {
+    #[inline(always)]
+    fn get(self) -> usize {
+        K
+    }
+}
+impl Size for usize {
+    #[inline(always)]
+    fn get(self) -> usize {
+        self
+    }
+}
+
+/// Columns of S = [w₀ | Y | B_F] the row kernel keeps on the stack.
+const K_MAX: usize = 24;
+
 impl Compensator {
+    /// One Euler step of the laws for every row, each followed by its clamp (the projection is
+    /// elementwise, so this equals the update of every row followed by the clamp of every row).
+    /// `rates` = (T_s γ_χ, T_s γ_θ, T_s γ_ρ); `gains[j]` = e_aᵀ b_j.
+    fn adapt_rows(&mut self, p: impl Size, gains: &[f64], rates: (f64, f64, f64), boxes: &EstimateBoxes, nb: usize) {
+        let p = p.get();
+        let (rc, rt, rr) = rates;
+        let nf = self.pattern.failed.len();
+        let w = nf * nb;
+        let theta_box = &boxes.theta[..p];
+        let (chi, theta, rho) = (self.chi.as_mut_slice(), self.theta.as_mut_slice(), self.rho.as_mut_slice());
+        for (r, &j) in self.pattern.healthy.iter().enumerate() {
+            let g = gains[j];
+            if g == 0.0 {
+                continue;
+            }
+            chi[r] = (chi[r] - rc * g * self.mu[r]).clamp(0.0, 1.0);
+            let (th, eta) = (&mut theta[r * p..(r + 1) * p], &self.eta[r * p..(r + 1) * p]);
+            for l in 0..p {
+                th[l] = (th[l] - rt * g * eta[l]).clamp(theta_box[l].0, theta_box[l].1);
+            }
+            let rh = &mut rho[r * w..(r + 1) * w];
+            for (k, &jf) in self.pattern.failed.iter().enumerate() {
+                let step = rr * g * self.phi[r * nf + k];
+                for b in 0..nb {
+                    let (lo, hi) = boxes.rho[jf][b];
+                    rh[k * nb + b] = (rh[k * nb + b] - step * self.fvals[k * nb + b]).clamp(lo, hi);
+                }
+            }
+        }
+    }
+
     /// This pattern's columns of B and the basis values of its failed actuators at t.
     fn load_signals(&mut self, sig: &FamilySignals, basis: &[Vec<Basis>], t: f64) {
         for (r, &j) in self.pattern.healthy.iter().enumerate() {
             self.b_h.set_column(r, &sig.b.column(j));
         }
+        let nb = basis.first().map_or(0, |b| b.len());
         for (k, &j) in self.pattern.failed.iter().enumerate() {
             self.b_f.set_column(k, &sig.b.column(j));
             for (bi, f) in basis[j].iter().enumerate() {
-                self.fvals[(k, bi)] = f.eval(t);
+                self.fvals[k * nb + bi] = f.eval(t);
             }
         }
     }
 
-    /// μ = A w₀, η = A Y, φ = −A B_F, then the row-wise command with the current estimates.
+    /// μ = A w₀, η = A Y, φ = −A B_F, then the row-wise command with the current estimates:
+    /// one pass over the rows of A (h × n), each row read once; row r of [μ | η | −φ] is
+    /// `a_rᵀ S` with `S = [w₀ | Y | B_F]`.
     fn evaluate_rows(&mut self, sig: &FamilySignals) {
-        let a = &self.map.map;
-        a.mul_to(&sig.w0, &mut self.mu);
-        a.mul_to(&sig.y, &mut self.eta);
-        a.mul_to(&self.b_f, &mut self.phi);
-        self.phi.neg_mut();
-        let nb = self.fvals.ncols();
-        for r in 0..self.command.len() {
-            let mut u = self.chi[r] * self.mu[r] + self.map.offset[r];
-            for l in 0..self.theta.nrows() {
-                u += self.eta[(r, l)] * self.theta[(l, r)];
+        // (sizes checked in `Bank::new`: n ≤ MAX_N, 1 + p + |F| ≤ K_MAX)
+        let (n, p) = (sig.w0.len(), self.theta.nrows());
+        with_robot_sizes!(n, p, N, P => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>), _ => self.evaluate_rows_with::<{ afc_allocation::MAX_N }>(sig, n, p))
+    }
+
+    /// `CAP` ≥ n: the stack arrays' length (n itself for the robot sizes).
+    fn evaluate_rows_with<const CAP: usize>(&mut self, sig: &FamilySignals, n: impl Size, p: impl Size) {
+        let (n, p) = (n.get(), p.get());
+        let h = self.command.len();
+        let nf = self.pattern.failed.len();
+        let k = 1 + p + nf;
+        let nb = if nf == 0 { 0 } else { self.fvals.len() / nf };
+        let mut s = [[0.0f64; CAP]; K_MAX];
+        s[0][..n].copy_from_slice(sig.w0.as_slice());
+        for (col, y) in s[1..1 + p].iter_mut().zip(sig.y.as_slice().chunks_exact(n)) {
+            col[..n].copy_from_slice(y);
+        }
+        for (col, b) in s[1 + p..k].iter_mut().zip(self.b_f.as_slice().chunks_exact(n)) {
+            col[..n].copy_from_slice(b);
+        }
+        let s = &s[..k];
+        let map = self.map.map.as_slice();
+        let (theta, rho) = (self.theta.as_slice(), self.rho.as_slice());
+        let w = nf * nb;
+        for r in 0..h {
+            let mut a = [0.0f64; CAP];
+            for i in 0..n {
+                a[i] = map[i * h + r];
             }
-            for k in 0..self.phi.ncols() {
+            let mut out = [0.0f64; K_MAX];
+            for (o, col) in out.iter_mut().zip(s) {
+                let mut acc = 0.0;
+                for i in 0..n {
+                    acc += a[i] * col[i];
+                }
+                *o = acc;
+            }
+            let mu = out[0];
+            self.mu[r] = mu;
+            let mut u = self.chi[r] * mu + self.map.offset[r];
+            let (eta, th) = (&out[1..1 + p], &theta[r * p..(r + 1) * p]);
+            self.eta[r * p..(r + 1) * p].copy_from_slice(eta);
+            for l in 0..p {
+                u += eta[l] * th[l];
+            }
+            let rho_r = &rho[r * w..(r + 1) * w];
+            for kk in 0..nf {
+                let phi = -out[1 + p + kk];
+                self.phi[r * nf + kk] = phi;
                 let mut rf = 0.0;
                 for b in 0..nb {
-                    rf += self.rho[(k * nb + b, r)] * self.fvals[(k, b)];
+                    rf += rho_r[kk * nb + b] * self.fvals[kk * nb + b];
                 }
-                u += rf * self.phi[(r, k)];
+                u += rf * phi;
             }
             self.command[r] = u;
         }

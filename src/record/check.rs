@@ -139,9 +139,14 @@ impl StepShape {
             step: v.step,
         };
         // the first non-finite value of `values`, named by its index
-        let all = |values: &[f64], field: &dyn Fn(usize) -> String| match values.iter().position(|x| !x.is_finite()) {
-            None => Ok(()),
-            Some(i) => Err(fault(field(i), values[i])),
+        let all = |values: &[f64], field: &dyn Fn(usize) -> String| {
+            if all_finite(values) {
+                return Ok(());
+            }
+            match values.iter().position(|x| !x.is_finite()) {
+                None => Ok(()),
+                Some(i) => Err(fault(field(i), values[i])),
+            }
         };
         let one = |value: f64, field: &str| {
             if value.is_finite() {
@@ -182,6 +187,24 @@ impl StepShape {
         }
         Ok(())
     }
+}
+
+/// Whether every value is finite: `x · 0` is ±0 for a finite x and NaN for NaN or ±∞, so the
+/// sum is NaN exactly when some value is not finite (four lanes, which the compiler vectorizes;
+/// the records of a 299-pattern bank hold ~25 000 numbers a step).
+pub(crate) fn all_finite(values: &[f64]) -> bool {
+    let (chunks, rest) = values.as_chunks::<4>();
+    let mut acc = [0.0f64; 4];
+    for c in chunks {
+        for i in 0..4 {
+            acc[i] += c[i] * 0.0;
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for &x in rest {
+        s += x * 0.0;
+    }
+    !s.is_nan()
 }
 
 #[cfg(test)]
