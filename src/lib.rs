@@ -11,8 +11,12 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod control;
+pub mod divergence;
+pub mod events;
 pub mod failures;
+pub mod interrupt;
 pub mod metrics;
+pub mod outcome;
 pub mod plants;
 pub mod record;
 pub mod report;

@@ -1,14 +1,15 @@
 //! `afc` — run, compare and list adaptive failure-compensation scenarios.
 //!
-//! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed.
+//! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed, 3 a run
+//! diverged, 130 interrupted (SIGINT/SIGTERM; the outputs hold the run up to there).
 
-use afc::metrics::Summary;
+use afc::events::EventLog;
+use afc::outcome::{RunReport, Status};
 use afc::record::csv::CsvRecorder;
 use afc::record::mcap::McapRecorder;
 use afc::record::svg::SvgPlotRecorder;
 use afc::record::Recorder;
 use afc::scenario::{self, builtin, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
-use afc::sim::SimError;
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -76,6 +77,11 @@ impl From<ScenarioError> for Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // SIGINT/SIGTERM: stop every run at its next step and finish the outputs; a second one exits
+    // at once (afc::interrupt)
+    if let Err(e) = afc::interrupt::install() {
+        eprintln!("warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run will lose its outputs");
+    }
     let result = match cli.command {
         None => compare(RunArgs {
             scenario: builtin::DEFAULT_SCENARIO.to_string(),
@@ -89,7 +95,7 @@ fn main() -> ExitCode {
         Some(Command::List) => list(),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(status) => ExitCode::from(status.exit_code()),
         Err(Failure::Input(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(2)
@@ -127,8 +133,9 @@ fn overrides(allocation: Option<AllocationMode>, solver: Option<SolverChoice>) -
 }
 
 /// Builds and runs one configuration, writing `<out>/<mode>.mcap` and `<mode>.svg` (and
-/// `<mode>.csv` when asked), each atomically.
-fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(Summary, Vec<String>), Failure> {
+/// `<mode>.csv` when asked), each atomically. A run that diverged or was interrupted is still
+/// reported (its outputs are complete up to its stop); one that failed otherwise is an error.
+fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(RunReport, Vec<String>), Failure> {
     let mut built = sc.build(ov)?;
     let mode = sc.mode(ov).name();
     let mcap_path = out_dir.join(format!("{mode}.mcap"));
@@ -137,28 +144,63 @@ fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(S
     let mut mcap = McapRecorder::new(&mcap_path, built.record_period);
     let mut svg = SvgPlotRecorder::new(&svg_path, built.record_period);
     let mut csv_rec = CsvRecorder::new(&csv_path, built.record_period);
-    let outcome = {
-        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics, &mut mcap, &mut svg];
+    let mut events = EventLog::default();
+    let result = {
+        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics, &mut events, &mut mcap, &mut svg];
         if csv {
             recorders.push(&mut csv_rec);
         }
         built.simulation.run(&built.info, &mut recorders)
-    }
-    .map_err(|e: SimError| Failure::Run(format!("{} ({mode}): {e}", sc.path)))?;
+    };
+    let outcome = match &result {
+        Ok(outcome) => outcome,
+        Err(e) => e.outcome().ok_or_else(|| Failure::Run(format!("{} ({mode}): {e}", sc.path)))?,
+    };
     let mut summary = built.metrics.summary(built.patterns_left_out.clone());
     summary.wall_time_s = outcome.wall_time_s;
     summary.step_latency_ns = afc::metrics::Latency::of(&outcome.step_latency_ns);
     summary.outputs.mcap = Some(mcap_path.display().to_string());
     summary.outputs.svg = Some(svg_path.display().to_string());
     summary.outputs.csv = csv.then(|| csv_path.display().to_string());
-    Ok((summary, built.patterns_left_out))
+    let report =
+        RunReport::new(summary, sc.config.timing.duration, &events, &result.as_ref().map(drop)).expect("an orderly stop has a report");
+    if let Some(stop) = &report.stop {
+        eprintln!("{}: {} ({mode}): {}", status_word(report.status), sc.path, stop.message);
+    }
+    Ok((report, built.patterns_left_out))
+}
+
+fn status_word(status: Status) -> &'static str {
+    match status {
+        Status::Completed => "completed",
+        Status::Diverged => "error",
+        Status::Interrupted => "interrupted",
+    }
 }
 
 fn default_out(sc: &Scenario, out: Option<PathBuf>) -> PathBuf {
     out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name))
 }
 
-fn run(args: RunArgs, allocation: Option<AllocationMode>) -> Result<(), Failure> {
+/// The table of `reports` followed by the status of each stopped run and its fallbacks.
+fn table(sc: &Scenario, reports: &[&RunReport], notes: &[String]) -> String {
+    let summaries: Vec<&afc::metrics::Summary> = reports.iter().map(|r| &r.summary).collect();
+    let mut text = afc::report::table(&sc.config.description, &summaries, notes);
+    for r in reports {
+        for line in r.status_lines() {
+            text.push_str(&line);
+            text.push('\n');
+        }
+    }
+    text
+}
+
+/// The most severe status: interrupted over diverged over completed.
+fn worst(reports: &[&RunReport]) -> Status {
+    reports.iter().map(|r| r.status).max().unwrap_or(Status::Completed)
+}
+
+fn run(args: RunArgs, allocation: Option<AllocationMode>) -> Result<Status, Failure> {
     let RunArgs {
         scenario,
         solver,
@@ -168,18 +210,18 @@ fn run(args: RunArgs, allocation: Option<AllocationMode>) -> Result<(), Failure>
     } = args;
     let sc = load(&scenario)?;
     let out = default_out(&sc, out);
-    let (summary, notes) = execute(&sc, overrides(allocation, solver), &out, csv)?;
-    let table = afc::report::table(&sc.config.description, &[&summary], &notes);
+    let (report, notes) = execute(&sc, overrides(allocation, solver), &out, csv)?;
+    let table = table(&sc, &[&report], &notes);
     if json {
         eprint!("{table}");
-        println!("{}", serde_json::to_string_pretty(&summary).expect("summary serializes"));
+        println!("{}", serde_json::to_string_pretty(&report).expect("summary serializes"));
     } else {
         print!("{table}");
     }
-    Ok(())
+    Ok(worst(&[&report]))
 }
 
-fn compare(args: RunArgs) -> Result<(), Failure> {
+fn compare(args: RunArgs) -> Result<Status, Failure> {
     let RunArgs {
         scenario,
         solver,
@@ -197,7 +239,7 @@ fn compare(args: RunArgs) -> Result<(), Failure> {
     });
     let (fixed, notes) = fixed?;
     let (qp, _) = qp?;
-    let table = afc::report::table(&sc.config.description, &[&fixed, &qp], &notes);
+    let table = table(&sc, &[&fixed, &qp], &notes);
     if json {
         eprint!("{table}");
         println!(
@@ -207,10 +249,10 @@ fn compare(args: RunArgs) -> Result<(), Failure> {
     } else {
         print!("{table}");
     }
-    Ok(())
+    Ok(worst(&[&fixed, &qp]))
 }
 
-fn list() -> Result<(), Failure> {
+fn list() -> Result<Status, Failure> {
     let mut rows: Vec<(String, String)> = Vec::new();
     for (name, text) in builtin::SCENARIOS {
         let sc = scenario::parse(name, &format!("scenarios/{name}.toml"), text)?;
@@ -237,5 +279,5 @@ fn list() -> Result<(), Failure> {
     for (n, d) in rows {
         println!("{n:width$}  {d}");
     }
-    Ok(())
+    Ok(Status::Completed)
 }

@@ -12,11 +12,14 @@
 //! and gives the same result bit for bit every time (wall-clock timings aside).
 
 use crate::control::{Bank, BankError, Family, FamilySignals, PatternView, Reference};
+use crate::divergence::{first_non_finite, Divergence, DivergenceBounds, EstimateKind, Quantity};
+use crate::events::RunEvent;
 use crate::failures::FailureSchedule;
 use crate::plants::{Plant, PlantError};
 use crate::record::{RecordError, Recorder, RunInfo, StepView};
 use afc_allocation::{limit_and_rate_box, BoxPriority};
 use nalgebra::{DMatrix, DVector};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Actuator limits applied by the plant (±∞ and ∞ for none).
@@ -82,11 +85,14 @@ pub struct Simulation {
     pub limits: ActuatorLimits,
     pub timing: Timing,
     pub x0: DVector<f64>,
+    /// the bounds whose violation stops the run as diverged
+    pub bounds: DivergenceBounds,
 }
 
 /// What the loop itself reports; recorders compute the rest.
 #[derive(Debug, Clone)]
 pub struct RunOutcome {
+    /// control steps run (and handed to the recorders)
     pub steps: u64,
     pub final_state: DVector<f64>,
     pub wall_time_s: f64,
@@ -114,16 +120,26 @@ struct Workspace {
     stage_fvalue: Vec<f64>,
     delta: DVector<f64>,
     force: DVector<f64>,
+    /// per failure event of the schedule: 0 not yet started, 1 started, 2 ended (reported)
+    failure_reported: Vec<u8>,
 }
 
 /// Why a run stopped early. Each variant carries the time and what a message needs.
+///
+/// [`SimError::Diverged`] and [`SimError::Interrupted`] are orderly stops: every recorder was
+/// finished with the steps run so far (the logs are complete up to there) and the partial
+/// outcome is attached. Every other variant aborts: the recorders are dropped unfinished and
+/// the file recorders leave nothing behind.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     #[error("t = {t:.3} s: {source}")]
     Bank { t: f64, source: BankError },
-    /// a non-finite number in the controller's command or the plant's state: the run diverged
-    #[error("t = {t:.3} s: the {what} is not finite (the run diverged)")]
-    NotFinite { t: f64, what: &'static str },
+    /// a bound of [`DivergenceBounds`] was exceeded or a number stopped being finite
+    #[error("{divergence}")]
+    Diverged { divergence: Divergence, outcome: Box<RunOutcome> },
+    /// a stop was requested ([`crate::interrupt`]); `t` is the simulation time reached
+    #[error("interrupted at t = {t:.3} s")]
+    Interrupted { t: f64, outcome: Box<RunOutcome> },
     /// the plant cannot continue from its state (e.g. a singular configuration)
     #[error("t = {t:.3} s: {source}; state {state:?}")]
     Plant { t: f64, state: Vec<f64>, source: PlantError },
@@ -131,12 +147,43 @@ pub enum SimError {
     Record(#[from] RecordError),
 }
 
+impl SimError {
+    /// The partial outcome of an orderly stop (divergence, interruption).
+    pub fn outcome(&self) -> Option<&RunOutcome> {
+        match self {
+            SimError::Diverged { outcome, .. } | SimError::Interrupted { outcome, .. } => Some(outcome),
+            _ => None,
+        }
+    }
+}
+
+/// Why the loop stops before the end.
+enum Stop {
+    Diverged(Divergence),
+    Interrupted(f64),
+}
+
+/// Hands `event` to every recorder.
+fn publish(recorders: &mut [&mut dyn Recorder], event: &RunEvent<'_>) -> Result<(), SimError> {
+    for r in recorders.iter_mut() {
+        r.event(event)?;
+    }
+    Ok(())
+}
+
 impl Simulation {
-    /// Runs to the end, feeding every recorder. One control step reads as its phases:
-    /// measure (failure state, outputs, the family's signals), command (the bank),
-    /// saturate (what reaches the plant), publish (the recorders), adapt (the laws),
-    /// integrate (RK4 over the sample).
+    /// Runs to the end, feeding every recorder; stops early when the process-wide interrupt
+    /// flag is set ([`crate::interrupt`]). See [`Simulation::run_until`].
     pub fn run(&mut self, info: &RunInfo, recorders: &mut [&mut dyn Recorder]) -> Result<RunOutcome, SimError> {
+        self.run_until(info, recorders, crate::interrupt::flag())
+    }
+
+    /// Runs to the end, feeding every recorder, unless `stop` is set (checked once per step,
+    /// after the step) or the run diverges. One control step reads as its phases: measure
+    /// (failure state, outputs, the family's signals), check (bounds and finiteness), command
+    /// (the bank), saturate (what reaches the plant), publish (the recorders, then the step's
+    /// events), adapt (the laws), integrate (RK4 over the sample), check the state.
+    pub fn run_until(&mut self, info: &RunInfo, recorders: &mut [&mut dyn Recorder], stop: &AtomicBool) -> Result<RunOutcome, SimError> {
         let started = Instant::now();
         let n = self.plant.n_outputs();
         let m = self.plant.n_actuators();
@@ -162,6 +209,7 @@ impl Simulation {
             stage_fvalue: vec![0.0; m],
             delta: z(m),
             force: z(n),
+            failure_reported: vec![0; self.schedule.events.len()],
         };
         let mut sig = FamilySignals::zeros(n, m, p);
         let mut views_store: Vec<PatternView<'static>> = Vec::with_capacity(self.bank.len());
@@ -172,6 +220,8 @@ impl Simulation {
         let steps = self.timing.steps();
         let mut next_change = 0;
         let mut step_latency_ns = Vec::with_capacity(steps as usize);
+        let mut done = 0;
+        let mut stopped = None;
         for k in 0..steps {
             let t = k as f64 * ts;
             // true-parameter changes due by now (a change at t_k acts over [t_k, t_k+1))
@@ -188,16 +238,29 @@ impl Simulation {
             self.schedule.state_at(t, &mut w.failed, &mut w.fvalue);
             self.plant.output(&w.x, &mut w.y);
             self.family.signals(self.plant.as_ref(), &w.x, &self.reference, t, &mut sig);
+            // check: the error and the estimates this step would use (nothing out of bounds
+            // or non-finite reaches a recorder)
+            if let Err(d) = self.bounds.check_output_error(t, sig.tracking_error.norm()) {
+                stopped = Some(Stop::Diverged(d));
+                break;
+            }
+            if let Some(d) = self.non_finite_estimate(t) {
+                stopped = Some(Stop::Diverged(d));
+                break;
+            }
             // command
             let stats = self
                 .bank
                 .command(t, &sig, &mut w.tau_c)
                 .map_err(|source| SimError::Bank { t, source })?;
-            if w.tau_c.iter().any(|v| !v.is_finite()) {
-                return Err(SimError::NotFinite {
+            if let Some((j, v)) = first_non_finite(w.tau_c.as_slice()) {
+                stopped = Some(Stop::Diverged(Divergence {
                     t,
-                    what: "controller's command",
-                });
+                    quantity: Quantity::Command { actuator: j },
+                    value: v,
+                    bound: f64::INFINITY,
+                }));
+                break;
             }
             let control_ns = control_start.elapsed().as_nanos() as u64;
             // saturate
@@ -230,6 +293,17 @@ impl Simulation {
                 views.clear();
                 views_store = views.into_iter().map(|_| unreachable!("the buffer is empty")).collect();
             }
+            done = k + 1;
+            // the step's events: the scenario's failures due by now, the bank's fallbacks
+            self.publish_failure_events(t, &mut w.failure_reported, recorders)?;
+            for &record in stats.fallback_log.records() {
+                publish(recorders, &RunEvent::Fallback { t, record })?;
+            }
+            let listed = stats.fallback_log.records().len() as u32;
+            if stats.fallbacks > listed {
+                let count = stats.fallbacks - listed;
+                publish(recorders, &RunEvent::FallbacksNotListed { t, count })?;
+            }
             // adapt
             let adapt_start = Instant::now();
             self.bank.adapt(&sig);
@@ -237,27 +311,102 @@ impl Simulation {
             // integrate
             self.integrate(&mut w, t);
             let t_next = t + ts;
-            if w.x.iter().any(|v| !v.is_finite()) {
-                return Err(SimError::NotFinite {
-                    t: t_next,
-                    what: "plant state",
-                });
+            if let Err(d) = self.bounds.check_state(t_next, w.x.as_slice()) {
+                stopped = Some(Stop::Diverged(d));
+                break;
             }
             self.plant.check_state(&w.x).map_err(|source| SimError::Plant {
                 t: t_next,
                 state: w.x.iter().copied().collect(),
                 source,
             })?;
+            // a requested stop takes effect at the step boundary
+            if stop.load(Ordering::Relaxed) && k + 1 < steps {
+                stopped = Some(Stop::Interrupted(t_next));
+                break;
+            }
+        }
+        match &stopped {
+            Some(Stop::Diverged(divergence)) => publish(recorders, &RunEvent::Diverged { divergence })?,
+            Some(Stop::Interrupted(t)) => publish(recorders, &RunEvent::Interrupted { t: *t })?,
+            None => {}
         }
         for r in recorders.iter_mut() {
             r.finish()?;
         }
-        Ok(RunOutcome {
-            steps,
+        let outcome = RunOutcome {
+            steps: done,
             final_state: w.x,
             wall_time_s: started.elapsed().as_secs_f64(),
             step_latency_ns,
-        })
+        };
+        match stopped {
+            None => Ok(outcome),
+            Some(Stop::Diverged(divergence)) => Err(SimError::Diverged {
+                divergence,
+                outcome: Box::new(outcome),
+            }),
+            Some(Stop::Interrupted(t)) => Err(SimError::Interrupted {
+                t,
+                outcome: Box::new(outcome),
+            }),
+        }
+    }
+
+    /// The first estimate of any compensator that is not finite (the boxes hold every finite
+    /// one: the laws project onto them).
+    fn non_finite_estimate(&self, t: f64) -> Option<Divergence> {
+        for i in 0..self.bank.len() {
+            let v = self.bank.view(i);
+            for (kind, values) in [
+                (EstimateKind::Chi, v.chi),
+                (EstimateKind::Theta, v.theta),
+                (EstimateKind::Rho, v.rho),
+            ] {
+                if let Some((index, value)) = first_non_finite(values) {
+                    let pattern = self.bank.patterns().nth(i).map_or_else(|| format!("#{i}"), |p| p.name.clone());
+                    return Some(Divergence {
+                        t,
+                        quantity: Quantity::Estimate { pattern, kind, index },
+                        value,
+                        bound: f64::INFINITY,
+                    });
+                }
+            }
+        }
+        None
+    }
+
+    /// Reports the failure events whose start or end is due at `t` (each once).
+    fn publish_failure_events(&self, t: f64, reported: &mut [u8], recorders: &mut [&mut dyn Recorder]) -> Result<(), SimError> {
+        for (ev, state) in self.schedule.events.iter().zip(reported.iter_mut()) {
+            let actuators = self.schedule.units.actuators(ev.unit);
+            if *state == 0 && t >= ev.start {
+                *state = 1;
+                publish(
+                    recorders,
+                    &RunEvent::FailureStart {
+                        t: ev.start,
+                        unit: ev.unit,
+                        actuators,
+                    },
+                )?;
+            }
+            if *state == 1 {
+                if let Some(end) = ev.end.filter(|&e| t >= e) {
+                    *state = 2;
+                    publish(
+                        recorders,
+                        &RunEvent::FailureEnd {
+                            t: end,
+                            unit: ev.unit,
+                            actuators,
+                        },
+                    )?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// What reaches the plant over the next sample: healthy actuators get the command clamped

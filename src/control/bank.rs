@@ -225,6 +225,8 @@ pub struct StepStats {
     pub fallbacks: u32,
     /// times a compensator had to pin rows its per-row estimates pushed out of the room
     pub pinned: u32,
+    /// the first few fallbacks of the step: pattern, Clarabel status, iterations
+    pub fallback_log: crate::events::FallbackLog,
 }
 
 /// Errors of the bank: a configuration that does not fit, or an allocation that failed.
@@ -683,6 +685,7 @@ impl QpBank {
             }
             if sol.path == SolvePath::Fallback {
                 stats.fallbacks += 1;
+                stats.fallback_log.push(i, sol.clarabel_status, sol.clarabel_iterations);
             }
             let rows_mode = if self.rows == QpRows::Solution && qp.solution().unattainable {
                 QpRows::LocalMap

@@ -131,6 +131,7 @@ impl OwnedStep {
                 clarabel_solves: (step % 2) as u32,
                 fallbacks: (step % 5 == 3) as u32,
                 pinned: 0,
+                ..StepStats::default()
             },
             patterns,
         }

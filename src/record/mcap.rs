@@ -17,6 +17,15 @@
 //! | `/failures` | `t`, `failed` \[m\] (bool) |
 //! | `/estimates` | `t`, `patterns`: `[{name, healthy, chi, theta, rho, chi_mean}]` |
 //! | `/allocation` | `t`, `latency_ns`, `clarabel_solves`, `fallbacks`, `patterns`: `[{name, active: [{actuator, bound}], command}]` |
+//! | `/events` | `foxglove.Log`: `timestamp {sec, nsec}`, `level`, `message`, `name`, `file`, `line` |
+//!
+//! `/events` carries the run's [`RunEvent`]s, one message each, never decimated: the
+//! scenario's failures starting and ending (level 3 WARNING / 2 INFO), every solver fallback
+//! with its pattern, Clarabel status and iterations (3 WARNING), a divergence (4 ERROR) and an
+//! interruption (2 INFO). Its schema is named `foxglove.Log` (encoding `jsonschema`), so
+//! Foxglove shows the messages in its Log panel; `name` is the event's kind
+//! (`failure_start`, `failure_end`, `solver_fallback`, `diverged`, `interrupted`), `file` the
+//! scenario's file name and `line` 0, `timestamp` the simulation time.
 //!
 //! n is the number of controlled outputs (their names, in order, are in the `/tracking`
 //! schema's `description`), m the number of actuators. In `/estimates`, pattern rows follow
@@ -39,12 +48,18 @@
 //! wall-clock time. The `t` field of every message carries the same time in seconds. The
 //! sequence number counts the messages of each channel from 0.
 //!
-//! # Decimation and atomic write
+//! # Decimation, chunks and atomic write
 //!
 //! As for every file recorder ([`super`]): every N-th control step is written, the final
 //! step always, into a temporary file next to the target. [`Recorder::finish`] finishes the
 //! MCAP (summary and indexes), checks the writer's error, syncs the file and renames it onto
 //! the target.
+//!
+//! Messages go into zstd-compressed chunks of at most [`CHUNK_SIZE`] bytes (uncompressed),
+//! each assembled in memory and written whole (the writer does not seek back into a chunk).
+//! So the temporary file of a run killed outright (SIGKILL) is a valid MCAP prefix: a
+//! streaming reader reads every chunk before the cut, and loses at most the last chunk and
+//! the write buffer — a fraction of a second of a typical run.
 //!
 //! # No NaN, no Infinity
 //!
@@ -70,14 +85,22 @@ use super::file::OutputFile;
 use super::session::{Format, Setup};
 use super::{chi_mean, FileRecorder, RecordError, RunInfo, RunProblem, StepView};
 use crate::control::PatternView;
+use crate::events::RunEvent;
 
-/// The topics, in the order their channels are added and their messages written each step.
-pub const TOPICS: [&str; 5] = ["/tracking", "/effort", "/failures", "/estimates", "/allocation"];
+/// The topics, in the order their channels are added; the first five get one message per
+/// recorded step, `/events` one per [`RunEvent`].
+pub const TOPICS: [&str; 6] = ["/tracking", "/effort", "/failures", "/estimates", "/allocation", "/events"];
+/// The topics written at every recorded step.
+pub const STEP_TOPICS: [&str; 5] = ["/tracking", "/effort", "/failures", "/estimates", "/allocation"];
 const TRACKING: usize = 0;
 const EFFORT: usize = 1;
 const FAILURES: usize = 2;
 const ESTIMATES: usize = 3;
 const ALLOCATION: usize = 4;
+const EVENTS: usize = 5;
+
+/// The chunk size (uncompressed bytes): small enough that a killed run loses little.
+pub const CHUNK_SIZE: u64 = 64 * 1024;
 
 /// Records a run as an MCAP file (see the [module docs](self)).
 pub type McapRecorder = FileRecorder<McapFormat>;
@@ -86,14 +109,17 @@ pub type McapRecorder = FileRecorder<McapFormat>;
 pub struct McapFormat {
     sink: Sink,
     layout: Layout,
+    /// pattern names (event messages) and the scenario's file name (their `file`)
+    pattern_names: Vec<String>,
+    scenario_file: String,
 }
 
 /// The MCAP writer and the per-channel state.
 struct Sink {
     path: PathBuf,
     writer: Writer<OutputFile>,
-    channels: [u16; 5],
-    sequence: [u32; 5],
+    channels: [u16; 6],
+    sequence: [u32; 6],
     /// reused message buffer
     buf: Vec<u8>,
 }
@@ -132,6 +158,8 @@ impl Format for McapFormat {
         let writer = WriteOptions::new()
             .library("afc")
             .profile("")
+            .chunk_size(Some(CHUNK_SIZE))
+            .disable_seeking(true)
             .create(file)
             .map_err(|source| RecordError::Mcap {
                 path: path.clone(),
@@ -140,8 +168,8 @@ impl Format for McapFormat {
         let mut sink = Sink {
             path,
             writer,
-            channels: [0; 5],
-            sequence: [0; 5],
+            channels: [0; 6],
+            sequence: [0; 6],
             buf: Vec::with_capacity(4096),
         };
         sink.write_header(info, parameters)?;
@@ -158,7 +186,33 @@ impl Format for McapFormat {
                 })
                 .collect(),
         };
-        Ok(McapFormat { sink, layout })
+        Ok(McapFormat {
+            sink,
+            layout,
+            pattern_names: info.patterns.iter().map(|p| p.name.clone()).collect(),
+            scenario_file: format!("{}.toml", info.scenario),
+        })
+    }
+
+    /// One `foxglove.Log` message on `/events`.
+    fn event(&mut self, event: &RunEvent<'_>) -> Result<(), RecordError> {
+        let t = event.t();
+        let time = log_time(t).ok_or_else(|| RecordError::LogTime {
+            path: self.sink.path.clone(),
+            t,
+        })?;
+        let message = LogMsg {
+            timestamp: Timestamp {
+                sec: time / 1_000_000_000,
+                nsec: (time % 1_000_000_000) as u32,
+            },
+            level: event.level() as u8,
+            message: event.message(&self.pattern_names),
+            name: event.kind(),
+            file: &self.scenario_file,
+            line: 0,
+        };
+        self.sink.put(EVENTS, time, &message)
     }
 
     /// Writes one message per topic.
@@ -337,6 +391,23 @@ fn log_time(t: f64) -> Option<u64> {
 
 // ---------------------------------------------------------------------------------------
 // messages
+
+#[derive(Serialize)]
+struct Timestamp {
+    sec: u64,
+    nsec: u32,
+}
+
+/// `foxglove.Log`
+#[derive(Serialize)]
+struct LogMsg<'a> {
+    timestamp: Timestamp,
+    level: u8,
+    message: String,
+    name: &'a str,
+    file: &'a str,
+    line: u32,
+}
 
 #[derive(Serialize)]
 struct TrackingMsg<'a> {
@@ -519,8 +590,38 @@ fn document(title: &str, mut body: Value) -> Value {
     body
 }
 
+/// The `foxglove.Log` schema (the fields of Foxglove's own, in the recorder's JSON Schema
+/// subset: the level as an integer enum instead of `oneOf` constants).
+fn log_schema() -> Value {
+    let log = object(
+        "A log message (foxglove.Log): an event of the run",
+        vec![
+            (
+                "timestamp",
+                object(
+                    "simulation time of the event",
+                    vec![("sec", integer("whole seconds")), ("nsec", integer("nanoseconds, 0 to 999999999"))],
+                ),
+            ),
+            (
+                "level",
+                json!({ "type": "integer", "enum": [0, 1, 2, 3, 4, 5],
+                        "description": "foxglove.LogLevel: 1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL" }),
+            ),
+            ("message", json!({ "type": "string", "description": "what happened" })),
+            (
+                "name",
+                json!({ "type": "string", "description": "the event's kind: failure_start, failure_end, solver_fallback, diverged, interrupted" }),
+            ),
+            ("file", json!({ "type": "string", "description": "the scenario file" })),
+            ("line", integer("line in the file (0: the run as a whole)")),
+        ],
+    );
+    document("foxglove.Log", log)
+}
+
 /// (schema name, schema document) per topic, in [`TOPICS`] order.
-fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
+fn schemas(info: &RunInfo) -> [(&'static str, Value); 6] {
     let n = info.output_names.len();
     let m = info.actuators;
     let names = info.output_names.join(", ");
@@ -660,6 +761,7 @@ fn schemas(info: &RunInfo) -> [(&'static str, Value); 5] {
         ("afc.Failures", document("afc.Failures", failures)),
         ("afc.Estimates", document("afc.Estimates", estimates)),
         ("afc.Allocation", document("afc.Allocation", allocation)),
+        ("foxglove.Log", log_schema()),
     ]
 }
 
@@ -827,7 +929,8 @@ mod tests {
         assert_eq!(expected.len(), 35);
         assert_eq!(*expected.last().unwrap(), 100);
         assert_eq!(r.channels.len(), TOPICS.len());
-        for topic in TOPICS {
+        assert!(r.channels.contains_key("/events") && !r.messages.contains_key("/events"));
+        for topic in STEP_TOPICS {
             let (schema_encoding, _, message_encoding) = &r.channels[topic];
             assert_eq!(schema_encoding, "jsonschema", "{topic}");
             assert_eq!(message_encoding, "json", "{topic}");
@@ -885,7 +988,7 @@ mod tests {
         let path = dir.join("run.mcap");
         record_to(&path, 0.05, 60);
         let r = read(&path);
-        for topic in TOPICS {
+        for topic in STEP_TOPICS {
             let (_, schema, _) = &r.channels[topic];
             for (_, _, _, m) in &r.messages[topic] {
                 validate(schema, m, topic).unwrap_or_else(|e| panic!("{e}\nmessage: {m}"));
@@ -931,6 +1034,78 @@ mod tests {
             json!([{"actuator": 1, "bound": "lower"}, {"actuator": 2, "bound": "upper"}])
         );
         assert_eq!(al["patterns"][1]["command"], json!(fake.patterns[1].command));
+    }
+
+    #[test]
+    fn events_are_foxglove_log_messages() {
+        use crate::divergence::{Divergence, Quantity};
+        use crate::events::FallbackRecord;
+        let dir = TestDir::new();
+        let path = dir.join("run.mcap");
+        let info = info();
+        let mut rec = McapRecorder::new(&path, 0.05);
+        rec.begin(&info).unwrap();
+        let divergence = Divergence {
+            t: 0.12,
+            quantity: Quantity::OutputError,
+            value: f64::NAN,
+            bound: 10.0,
+        };
+        let events = [
+            RunEvent::FailureStart {
+                t: 0.04,
+                unit: 2,
+                actuators: &[2],
+            },
+            RunEvent::Fallback {
+                t: 1.5,
+                record: FallbackRecord {
+                    pattern: 1,
+                    status: Some(afc_allocation::ClarabelStatus::MaxIterations),
+                    iterations: 2,
+                },
+            },
+            RunEvent::FallbacksNotListed { t: 1.5, count: 3 },
+            RunEvent::Diverged { divergence: &divergence },
+            RunEvent::Interrupted { t: 2.0 },
+        ];
+        for (k, e) in events.iter().enumerate() {
+            Fake::new(k as u64, &info).with_view(|v| rec.step(v)).unwrap();
+            rec.event(e).unwrap();
+        }
+        rec.finish().unwrap();
+        let r = read(&path);
+        let (encoding, schema, message_encoding) = &r.channels["/events"];
+        assert_eq!((encoding.as_str(), message_encoding.as_str()), ("jsonschema", "json"));
+        assert_eq!(schema["title"], "foxglove.Log");
+        let schema_name = r.summary.channels.values().find(|c| c.topic == "/events").unwrap();
+        assert_eq!(schema_name.schema.as_ref().unwrap().name, "foxglove.Log");
+        let msgs = &r.messages["/events"];
+        assert_eq!(msgs.len(), events.len());
+        for ((seq, log_time, _, m), (i, e)) in msgs.iter().zip(events.iter().enumerate()) {
+            validate(schema, m, "/events").unwrap_or_else(|err| panic!("{err}\nmessage: {m}"));
+            assert!(!has_null(m), "{m}");
+            assert_eq!(*seq as usize, i);
+            assert_eq!(*log_time, (e.t() * 1e9).round() as u64);
+            let ts = &m["timestamp"];
+            assert_eq!(
+                ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap(),
+                *log_time
+            );
+            assert_eq!(m["level"], json!(e.level() as u8));
+            assert_eq!(m["name"], json!(e.kind()));
+            assert_eq!(m["file"], "demo.toml");
+        }
+        let text = |i: usize| msgs[i].3["message"].as_str().unwrap().to_string();
+        assert!(text(0).contains("unit 3 (u3) failed"), "{}", text(0));
+        assert!(
+            text(1).contains("pattern a3_failed") && text(1).contains("MaxIterations") && text(1).contains("2 iterations"),
+            "{}",
+            text(1)
+        );
+        assert!(text(3).contains("not finite (NaN)"), "{}", text(3));
+        assert_eq!(msgs[3].3["level"], json!(4));
+        assert_eq!(msgs[1].3["level"], json!(3));
     }
 
     #[test]

@@ -49,9 +49,11 @@ use std::fmt;
 use std::path::PathBuf;
 
 pub use check::{RunProblem, StepFault, StepShape};
+pub use file::{open_temp_files, remove_stale_temp_files, remove_temp_files, temp_file_pid};
 pub use session::FileRecorder;
 
 use crate::control::{AllocationMode, PatternView, StepStats};
+use crate::events::RunEvent;
 
 /// What a recorder learns once, before the first step.
 #[derive(Debug, Clone)]
@@ -119,6 +121,12 @@ pub struct StepView<'a> {
 pub trait Recorder {
     fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError>;
     fn step(&mut self, view: &StepView<'_>) -> Result<(), RecordError>;
+    /// Something happened at a time ([`RunEvent`]: a failure starting or ending, a solver
+    /// fallback, a divergence, an interruption); between `begin` and `finish`, after the step
+    /// it belongs to. Ignored unless the recorder keeps events.
+    fn event(&mut self, _event: &RunEvent<'_>) -> Result<(), RecordError> {
+        Ok(())
+    }
     /// Completes the output. A recorder that writes files writes them atomically here (or
     /// leaves nothing behind on error).
     fn finish(&mut self) -> Result<(), RecordError>;
@@ -199,6 +207,7 @@ impl fmt::Display for IoAction {
 pub enum Call {
     Begin,
     Step,
+    Event,
     Finish,
 }
 
@@ -207,6 +216,7 @@ impl fmt::Display for Call {
         f.write_str(match self {
             Call::Begin => "begin",
             Call::Step => "record a step",
+            Call::Event => "record an event",
             Call::Finish => "finish",
         })
     }

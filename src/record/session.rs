@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use super::file::OutputFile;
 use super::{Call, PatternView, RecordError, Recorder, RecorderState, RunInfo, RunProblem, StepShape, StepView};
 use crate::control::StepStats;
+use crate::events::RunEvent;
 use afc_allocation::RowState;
 
 /// What a format learns at `begin` besides the run.
@@ -37,6 +38,11 @@ pub trait Format: Sized {
 
     /// Writes a recorded step: decimated, the final step of the run always among them.
     fn write(&mut self, view: &StepView<'_>) -> Result<(), RecordError>;
+
+    /// Writes an event (never decimated). Ignored by formats without an event stream.
+    fn event(&mut self, _event: &RunEvent<'_>) -> Result<(), RecordError> {
+        Ok(())
+    }
 
     /// Completes the output and hands the file back to be committed.
     fn finish(self) -> Result<OutputFile, RecordError>;
@@ -126,6 +132,16 @@ impl<F: Format> Recorder for FileRecorder<F> {
             return Err(self.out_of_order(Call::Step));
         };
         match open.step(view, &self.path) {
+            Ok(()) => Ok(()),
+            Err(e) => self.settle(Err(e)),
+        }
+    }
+
+    fn event(&mut self, event: &RunEvent<'_>) -> Result<(), RecordError> {
+        let State::Open(open) = &mut self.state else {
+            return Err(self.out_of_order(Call::Event));
+        };
+        match open.format.event(event) {
             Ok(()) => Ok(()),
             Err(e) => self.settle(Err(e)),
         }

@@ -12,6 +12,7 @@ use super::schema::{BasisSpec, BoxSpec, ControllerSpec, FamilyName, ScalarOrList
 use super::ScenarioError;
 use crate::control::bank::{estimate_box, fixed_allocator, FixedRuleSpec, QpRows, RuleError};
 use crate::control::{build_patterns, AllocationMode, Backstepping, BankConfig, Family, Pattern, PatternSpec, Reference, SlotineLi};
+use crate::divergence::DivergenceBounds;
 use crate::failures::{Basis, FailureEvent, FailureSchedule, FailureSignal, FailureUnits};
 use crate::plants::{Plant, PlantError};
 use crate::sim::{input_matrix_at, ActuatorLimits, ParameterChange, Timing};
@@ -38,6 +39,8 @@ pub struct ScenarioConfig {
     pub bank: BankConfig,
     pub limits: ActuatorLimits,
     pub allocation: AllocationConfig,
+    /// `[simulation] max_output_error, max_state`, or their defaults for this scenario
+    pub bounds: DivergenceBounds,
 }
 
 /// The `[allocation]` table, validated. `rules` has one entry per admissible pattern.
@@ -50,6 +53,8 @@ pub struct AllocationConfig {
     pub slack_weight: f64,
     pub solver: SolverChoice,
     pub qp_rows: QpRows,
+    /// Clarabel's iteration limit per stage
+    pub max_iterations: u32,
 }
 
 impl ScenarioConfig {
@@ -131,6 +136,7 @@ pub fn validate(f: &ScenarioFile, loc: &Locator) -> Result<ScenarioConfig, Scena
     let record_period = check_positive(loc, "output.record_period", f.output.record_period)?;
     let x0 = initial_state(f, loc, plant.as_ref())?;
     let reference = reference(f, loc, n)?;
+    let bounds = divergence_bounds(f, loc, plant.as_ref(), &x0, &reference)?;
     let units = units(f, loc, m)?;
     let schedule = failures(f, loc, &units, m, timing.duration)?;
     let parameter_changes = parameter_changes(f, loc, plant.as_ref(), timing.duration)?;
@@ -163,6 +169,36 @@ pub fn validate(f: &ScenarioFile, loc: &Locator) -> Result<ScenarioConfig, Scena
         bank,
         limits,
         allocation,
+        bounds,
+    })
+}
+
+/// `[simulation] max_output_error, max_state`: given (positive; `inf` turns a bound off), or
+/// derived from the scale of the reference and the initial error (see [`DivergenceBounds`]).
+fn divergence_bounds(
+    f: &ScenarioFile,
+    loc: &Locator,
+    plant: &dyn Plant,
+    x0: &DVector<f64>,
+    reference: &Reference,
+) -> Result<DivergenceBounds, ScenarioError> {
+    let n = plant.n_outputs();
+    let (mut y0, mut yd, mut v, mut a) = (DVector::zeros(n), DVector::zeros(n), DVector::zeros(n), DVector::zeros(n));
+    plant.output(x0, &mut y0);
+    reference.eval(0.0, &mut yd, &mut v, &mut a);
+    let scale = DivergenceBounds::scale(&reference.offset, &reference.amplitude, (y0 - yd).norm());
+    let derived = DivergenceBounds::derived(scale);
+    let bound = |key: &str, v: Option<f64>, default: f64| match v {
+        None => Ok(default),
+        Some(b) if b > 0.0 => Ok(b),
+        Some(b) => Err(loc.error(
+            &format!("simulation.{key}"),
+            format!("expected a positive bound (or inf for none), got {b}"),
+        )),
+    };
+    Ok(DivergenceBounds {
+        max_output_error: bound("max_output_error", f.simulation.max_output_error, derived.max_output_error)?,
+        max_state: bound("max_state", f.simulation.max_state, derived.max_state)?,
     })
 }
 
@@ -713,7 +749,13 @@ fn allocation(
             .map_into(&b0.select_columns(pat.healthy.iter()), &mut map)
             .map_err(|e| located(RuleError::Alloc(e)))?;
     }
+    let max_iterations = match a.clarabel_max_iter {
+        None => QpSettings::default().max_iterations,
+        Some(0) => return Err(loc.error("allocation.clarabel_max_iter", "expected at least 1 iteration, got 0")),
+        Some(k) => k,
+    };
     Ok(AllocationConfig {
+        max_iterations,
         mode: a.mode,
         rules,
         weights,

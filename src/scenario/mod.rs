@@ -152,6 +152,7 @@ impl Scenario {
                 settings: QpSettings {
                     slack_weight: a.slack_weight,
                     solver,
+                    max_iterations: a.max_iterations,
                     ..QpSettings::default()
                 },
                 rows: a.qp_rows,
@@ -178,6 +179,9 @@ impl Scenario {
             ("lower".to_string(), format!("{:?}", cfg.limits.lower)),
             ("upper".to_string(), format!("{:?}", cfg.limits.upper)),
             ("rate".to_string(), format!("{:?}", cfg.limits.rate)),
+            ("max_output_error".to_string(), format!("{:e}", cfg.bounds.max_output_error)),
+            ("max_state".to_string(), format!("{:e}", cfg.bounds.max_state)),
+            ("clarabel_max_iter".to_string(), a.max_iterations.to_string()),
             ("description".to_string(), cfg.description.clone()),
         ];
         let info = RunInfo {
@@ -213,6 +217,7 @@ impl Scenario {
             limits: cfg.limits.clone(),
             timing: cfg.timing,
             x0: cfg.x0.clone(),
+            bounds: cfg.bounds,
         };
         Ok(Built {
             simulation,

@@ -424,6 +424,8 @@ pub struct AllocationSpec {
     /// how a QP compensator forms its command: `solution` (default) or `local_map`
     #[serde(default)]
     pub qp_rows: QpRows,
+    /// Clarabel's iteration limit per stage (default `QpSettings::default().max_iterations`)
+    pub clarabel_max_iter: Option<u32>,
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
@@ -499,6 +501,10 @@ pub struct SimulationSpec {
     pub sample_period: f64,
     #[serde(default = "one_usize")]
     pub substeps: usize,
+    /// divergence bound on ‖y − y_d‖₂ (output units; default derived from the scenario)
+    pub max_output_error: Option<f64>,
+    /// divergence bound on every |x_i| of the plant state (default derived from the scenario)
+    pub max_state: Option<f64>,
 }
 
 fn default_ts() -> f64 {
