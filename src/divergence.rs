@@ -71,8 +71,8 @@ impl DivergenceBounds {
     #[inline]
     pub fn check_state(&self, t: f64, x: &[f64]) -> Result<(), Divergence> {
         for (i, &v) in x.iter().enumerate() {
-            // (`!(a <= b)` is true for NaN too)
-            if !(v.abs() <= self.max_state) {
+            // (`!(a <= b)` is true for NaN too; ±∞ fails the finiteness test even without a bound)
+            if !(v.is_finite() && v.abs() <= self.max_state) {
                 return Err(Divergence {
                     t,
                     quantity: Quantity::State { index: i },
@@ -87,7 +87,7 @@ impl DivergenceBounds {
     /// The tracking error norm at a sample: finite, and inside `max_output_error`.
     #[inline]
     pub fn check_output_error(&self, t: f64, error_norm: f64) -> Result<(), Divergence> {
-        if error_norm <= self.max_output_error {
+        if error_norm.is_finite() && error_norm <= self.max_output_error {
             Ok(())
         } else {
             Err(Divergence {

@@ -159,9 +159,11 @@ fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(R
     let mut summary = built.metrics.summary(built.patterns_left_out.clone());
     summary.wall_time_s = outcome.wall_time_s;
     summary.step_latency_ns = afc::metrics::Latency::of(&outcome.step_latency_ns);
-    summary.outputs.mcap = Some(mcap_path.display().to_string());
-    summary.outputs.svg = Some(svg_path.display().to_string());
-    summary.outputs.csv = csv.then(|| csv_path.display().to_string());
+    // (a run stopped before its first step writes nothing)
+    let written = outcome.steps > 0;
+    summary.outputs.mcap = written.then(|| mcap_path.display().to_string());
+    summary.outputs.svg = written.then(|| svg_path.display().to_string());
+    summary.outputs.csv = (written && csv).then(|| csv_path.display().to_string());
     let report =
         RunReport::new(summary, sc.config.timing.duration, &events, &result.as_ref().map(drop)).expect("an orderly stop has a report");
     if let Some(stop) = &report.stop {

@@ -331,8 +331,12 @@ impl Simulation {
             Some(Stop::Interrupted(t)) => publish(recorders, &RunEvent::Interrupted { t: *t })?,
             None => {}
         }
-        for r in recorders.iter_mut() {
-            r.finish()?;
+        // A run stopped before its first step has nothing to record: its recorders are left
+        // unfinished (the file recorders then leave no file).
+        if done > 0 {
+            for r in recorders.iter_mut() {
+                r.finish()?;
+            }
         }
         let outcome = RunOutcome {
             steps: done,

@@ -8,26 +8,26 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 const BASE: &str = include_str!("../scenarios/ch6_lock_in_place.toml");
-const MANIFEST_DIR: &str = env!("CARGO_MANIFEST_DIR");
+pub(crate) const MANIFEST_DIR: &str = env!("CARGO_MANIFEST_DIR");
 
 /// A fresh directory under the system temp dir, removed on drop (kept when the test panics,
 /// for inspection).
-struct TempDir(PathBuf);
+pub(crate) struct TempDir(pub(crate) PathBuf);
 
 impl TempDir {
-    fn new(test: &str) -> Self {
+    pub(crate) fn new(test: &str) -> Self {
         let dir = std::env::temp_dir().join(format!("afc-cli-{}-{test}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("create {}: {e}", dir.display()));
         TempDir(dir)
     }
 
-    fn path(&self, name: &str) -> PathBuf {
+    pub(crate) fn path(&self, name: &str) -> PathBuf {
         self.0.join(name)
     }
 
     /// Writes `text` to `name` in the directory and returns its path.
-    fn write(&self, name: &str, text: &str) -> PathBuf {
+    pub(crate) fn write(&self, name: &str, text: &str) -> PathBuf {
         let p = self.path(name);
         std::fs::write(&p, text).unwrap_or_else(|e| panic!("write {}: {e}", p.display()));
         p
@@ -45,7 +45,7 @@ impl Drop for TempDir {
 }
 
 /// Names of the entries of `dir` (empty if it does not exist), sorted.
-fn entries(dir: &Path) -> Vec<String> {
+pub(crate) fn entries(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = match std::fs::read_dir(dir) {
         Ok(rd) => rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect(),
         Err(_) => Vec::new(),
@@ -54,7 +54,7 @@ fn entries(dir: &Path) -> Vec<String> {
     v
 }
 
-fn afc_in(cwd: &Path, args: &[&str]) -> Output {
+pub(crate) fn afc_in(cwd: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_afc"))
         .args(args)
         .current_dir(cwd)
@@ -63,11 +63,11 @@ fn afc_in(cwd: &Path, args: &[&str]) -> Output {
         .expect("the afc binary runs")
 }
 
-fn afc(args: &[&str]) -> Output {
+pub(crate) fn afc(args: &[&str]) -> Output {
     afc_in(Path::new(MANIFEST_DIR), args)
 }
 
-fn text(bytes: &[u8]) -> String {
+pub(crate) fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
@@ -116,7 +116,7 @@ fn expected_position(text: &str, at: &At) -> (usize, usize) {
     }
 }
 
-fn assert_no_panic(stderr: &str) {
+pub(crate) fn assert_no_panic(stderr: &str) {
     for needle in ["panicked", "RUST_BACKTRACE", "stack backtrace"] {
         assert!(!stderr.contains(needle), "panic output in stderr:\n{stderr}");
     }
@@ -670,7 +670,7 @@ fn bad_unreadable_scenario_path() {
 // Happy paths
 
 /// `ch6_lock_in_place` shortened to 2 s: τ1 locked 0.5–1.0 s, τ2 from 1.5 s.
-fn fast_scenario() -> String {
+pub(crate) fn fast_scenario() -> String {
     let mut t = BASE.to_string();
     for (from, to) in [
         ("start = 50.0\nend = 100.0", "start = 0.5\nend = 1.0"),
@@ -875,7 +875,7 @@ fn list_shows_every_scenario_with_a_description() {
 }
 
 /// Messages per topic: (log_time, sequence, data).
-fn read_mcap(path: &Path) -> BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> {
+pub(crate) fn read_mcap(path: &Path) -> BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
     let mut out: BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
@@ -953,7 +953,7 @@ fn mcap_passes_the_python_checker() {
             mcap.display(),
             text(&o.stderr)
         );
-        assert!(stdout.contains("5 channels") && stdout.trim_end().ends_with("ok"), "{stdout}");
+        assert!(stdout.contains("6 channels") && stdout.trim_end().ends_with("ok"), "{stdout}");
     }
 }
 

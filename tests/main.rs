@@ -4,6 +4,9 @@ mod common;
 
 mod bank;
 mod cli;
+mod fuzz;
+mod hardening;
+mod malformed;
 mod models;
 mod models_ch5;
 mod models_ch7;

@@ -186,8 +186,8 @@ fn divergence_bounds(
     let (mut y0, mut yd, mut v, mut a) = (DVector::zeros(n), DVector::zeros(n), DVector::zeros(n), DVector::zeros(n));
     plant.output(x0, &mut y0);
     reference.eval(0.0, &mut yd, &mut v, &mut a);
-    let scale = DivergenceBounds::scale(&reference.offset, &reference.amplitude, (y0 - yd).norm());
-    let derived = DivergenceBounds::derived(scale);
+    let e0 = (y0 - yd).norm();
+    let derived = DivergenceBounds::derived(DivergenceBounds::scale(&reference.offset, &reference.amplitude, e0));
     let bound = |key: &str, v: Option<f64>, default: f64| match v {
         None => Ok(default),
         Some(b) if b > 0.0 => Ok(b),
@@ -196,10 +196,24 @@ fn divergence_bounds(
             format!("expected a positive bound (or inf for none), got {b}"),
         )),
     };
-    Ok(DivergenceBounds {
+    let bounds = DivergenceBounds {
         max_output_error: bound("max_output_error", f.simulation.max_output_error, derived.max_output_error)?,
         max_state: bound("max_state", f.simulation.max_state, derived.max_state)?,
-    })
+    };
+    // the run starts inside its bounds
+    if !(e0 < bounds.max_output_error) {
+        return Err(loc.error(
+            "simulation.max_output_error",
+            format!("expected a bound above the initial tracking error ‖y(0) − y_d(0)‖ = {e0}"),
+        ));
+    }
+    if let Some(x) = x0.iter().find(|x| !(x.abs() <= bounds.max_state)) {
+        return Err(loc.error(
+            "simulation.max_state",
+            format!("expected a bound above every |x_i| of the initial state (one is {x})"),
+        ));
+    }
+    Ok(bounds)
 }
 
 /// `[simulation]`
