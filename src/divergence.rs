@@ -5,7 +5,8 @@
 //! * the plant state `x` after each integration: every component finite and `|x_i| ≤
 //!   max_state`;
 //! * the tracking error at each sample: `‖y − y_d‖₂` finite and `≤ max_output_error`;
-//! * the controller's command: every component finite;
+//! * the controller's command, and what follows from it (the outputs, the applied efforts, the
+//!   force lost to clipping): every component finite;
 //! * every estimate (χ, θ, ρ of every compensator): finite. The adaptive laws project the
 //!   estimates onto their boxes (`[0, 1]` for χ, `theta_box` and `rho_box` widened to hold 0),
 //!   so the only way an estimate leaves its bound is to stop being a number.
@@ -24,9 +25,12 @@
 //! * `max_output_error = 100 · scale` — a controller that tracks does not wander a hundred
 //!   times the size of the motion it was asked for; the built-in scenarios peak far below
 //!   (their largest transient is < 1 % of their bound, see docs/architecture.md);
-//! * `max_state = 1e4 · scale` — the state holds positions (of the order of the outputs),
-//!   velocities and, for the ch. 4 platform, an internal coordinate that drifts by design; the
-//!   bound only catches a blow-up long before it overflows to infinity.
+//! * `max_state = 1e9 · scale` — a blow-up bound, not a physical one: it stops a run that runs
+//!   away long before its numbers overflow to infinity, and says which state component went.
+//!   The state holds more than the outputs: for the ch. 4 platform an internal coordinate
+//!   (q₁ − q₂) that the thesis's scheme does not control drifts by design, past 4·10⁴ within the
+//!   first minute of its runs (10⁴ · scale would stop all five of them) and below 10⁶ over
+//!   200 s. Set `max_state` for a tighter check of a given plant.
 
 use std::fmt;
 
@@ -42,7 +46,7 @@ pub struct DivergenceBounds {
 /// The factor of the scale for the default tracking-error bound.
 pub const OUTPUT_ERROR_FACTOR: f64 = 100.0;
 /// The factor of the scale for the default state bound.
-pub const STATE_FACTOR: f64 = 1e4;
+pub const STATE_FACTOR: f64 = 1e9;
 
 impl DivergenceBounds {
     /// No bound: only non-finite numbers stop a run.
@@ -133,6 +137,10 @@ pub enum Quantity {
     OutputError,
     /// the controller's command to actuator `actuator` (0-based)
     Command { actuator: usize },
+    /// a number the step derives from the state and the command: `output` (y, per output),
+    /// `applied` (what reached each actuator), `force_error` (‖B δ‖, the force lost to
+    /// clipping, no index)
+    Signal { name: &'static str, index: Option<usize> },
     /// an estimate of the compensator of pattern `pattern` (its name); `index` into its
     /// row-major storage (see `PatternView`)
     Estimate { pattern: String, kind: EstimateKind, index: usize },
@@ -146,6 +154,8 @@ impl Quantity {
             Quantity::State { index } => format!("state[{index}]"),
             Quantity::OutputError => "tracking_error".into(),
             Quantity::Command { actuator } => format!("command[{actuator}]"),
+            Quantity::Signal { name, index: Some(i) } => format!("{name}[{i}]"),
+            Quantity::Signal { name, index: None } => name.to_string(),
             Quantity::Estimate { kind, index, .. } => format!("estimate.{}[{index}]", kind.name()),
         }
     }
@@ -166,6 +176,17 @@ impl fmt::Display for Quantity {
             Quantity::State { index } => write!(f, "plant state x[{index}]"),
             Quantity::OutputError => f.write_str("tracking error ‖y − y_d‖"),
             Quantity::Command { actuator } => write!(f, "command to actuator {}", actuator + 1),
+            Quantity::Signal {
+                name: "output",
+                index: Some(i),
+            } => write!(f, "output y[{i}]"),
+            Quantity::Signal {
+                name: "applied",
+                index: Some(i),
+            } => write!(f, "effort applied to actuator {}", i + 1),
+            Quantity::Signal { name: "force_error", .. } => f.write_str("force lost to clipping ‖B δ‖"),
+            Quantity::Signal { name, index: Some(i) } => write!(f, "{name}[{i}]"),
+            Quantity::Signal { name, index: None } => f.write_str(name),
             Quantity::Estimate { pattern, kind, index } => {
                 write!(f, "estimate {}[{index}] of pattern {pattern}", kind.name())
             }
@@ -231,7 +252,8 @@ mod tests {
     fn bounds_catch_nan_infinity_and_values_past_them() {
         let b = DivergenceBounds::derived(2.0);
         assert_eq!(b.max_output_error, 200.0);
-        assert_eq!(b.max_state, 2e4);
+        assert_eq!(b.max_state, 2e9);
+        let b = DivergenceBounds { max_state: 2e4, ..b };
         assert!(b.check_state(0.0, &[1.0, -2e4, 0.0]).is_ok());
         let d = b.check_state(1.5, &[1.0, f64::NAN, f64::INFINITY]).unwrap_err();
         assert_eq!(d.quantity, Quantity::State { index: 1 });

@@ -163,6 +163,24 @@ enum Stop {
     Interrupted(f64),
 }
 
+/// The first of a step's derived numbers (outputs, applied efforts, lost force) that is not
+/// finite: a finite but huge command can still overflow them.
+fn non_finite_signal(t: f64, y: &[f64], applied: &[f64], force_error: f64) -> Option<Divergence> {
+    let signal = |name, index, value| Divergence {
+        t,
+        quantity: Quantity::Signal { name, index },
+        value,
+        bound: f64::INFINITY,
+    };
+    if let Some((i, v)) = first_non_finite(y) {
+        return Some(signal("output", Some(i), v));
+    }
+    if let Some((i, v)) = first_non_finite(applied) {
+        return Some(signal("applied", Some(i), v));
+    }
+    (!force_error.is_finite()).then(|| signal("force_error", None, force_error))
+}
+
 /// Hands `event` to every recorder.
 fn publish(recorders: &mut [&mut dyn Recorder], event: &RunEvent<'_>) -> Result<(), SimError> {
     for r in recorders.iter_mut() {
@@ -266,6 +284,11 @@ impl Simulation {
             // saturate
             let clipped = self.saturate(&mut w, k > 0);
             sig.b.mul_to(&w.delta, &mut w.force);
+            let force_error = w.force.norm();
+            if let Some(d) = non_finite_signal(t, w.y.as_slice(), w.applied.as_slice(), force_error) {
+                stopped = Some(Stop::Diverged(d));
+                break;
+            }
             // publish: the per-step views reuse one buffer without allocating (an empty
             // Vec<PatternView<'static>> coerces to any shorter lifetime, and the in-place
             // `into_iter().map().collect()` hands the allocation back afterwards)
@@ -283,7 +306,7 @@ impl Simulation {
                     applied: w.applied.as_slice(),
                     failed: &w.failed,
                     clipped,
-                    force_error: w.force.norm(),
+                    force_error,
                     stats,
                     patterns: &views,
                 };

@@ -229,7 +229,10 @@ fn valid_perturbed_scenarios_round_trip_through_serialize_and_parse() {
     let (cases, valid) = (cases.get(), valid.get());
     eprintln!("round trip: {cases} cases, {valid} valid scenarios round-tripped");
     assert_eq!(cases, u64::from(ROUND_TRIP_CASES));
-    assert!(valid * 3 >= cases, "too few valid perturbations ({valid} of {cases}) for the property to mean much");
+    assert!(
+        valid * 3 >= cases,
+        "too few valid perturbations ({valid} of {cases}) for the property to mean much"
+    );
 }
 
 // ---------------------------------------------------------------------------------------
@@ -249,7 +252,10 @@ enum ByteOp {
 fn byte_op() -> impl Strategy<Value = ByteOp> {
     prop_oneof![
         (any::<u32>(), any::<u8>()).prop_map(|(p, b)| ByteOp::Flip(p, b)),
-        (any::<u32>(), prop_oneof![any::<u8>(), Just(b'['), Just(b'"'), Just(b'='), Just(b'\n'), Just(b'.')])
+        (
+            any::<u32>(),
+            prop_oneof![any::<u8>(), Just(b'['), Just(b'"'), Just(b'='), Just(b'\n'), Just(b'.')]
+        )
             .prop_map(|(p, b)| ByteOp::Insert(p, b)),
         (any::<u32>(), 1u16..200).prop_map(|(p, n)| ByteOp::Delete(p, n)),
         (any::<u32>(), 1u16..200).prop_map(|(p, n)| ByteOp::Duplicate(p, n)),
@@ -359,8 +365,22 @@ fn replacement() -> impl Strategy<Value = Replacement> {
             any::<f64>()
         ]
         .prop_map(Replacement::Float),
-        prop_oneof![Just(0i64), Just(-1), Just(i64::MAX), Just(i64::MIN), Just(1_000_000_000), any::<i64>()].prop_map(Replacement::Int),
-        prop_oneof![Just(String::new()), Just("qp".to_string()), Just("platform_ch4".to_string()), "[a-z_]{0,12}"].prop_map(Replacement::Text),
+        prop_oneof![
+            Just(0i64),
+            Just(-1),
+            Just(i64::MAX),
+            Just(i64::MIN),
+            Just(1_000_000_000),
+            any::<i64>()
+        ]
+        .prop_map(Replacement::Int),
+        prop_oneof![
+            Just(String::new()),
+            Just("qp".to_string()),
+            Just("platform_ch4".to_string()),
+            "[a-z_]{0,12}"
+        ]
+        .prop_map(Replacement::Text),
         any::<bool>().prop_map(Replacement::Bool),
         Just(Replacement::EmptyArray),
         Just(Replacement::EmptyTable),

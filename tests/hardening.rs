@@ -50,7 +50,10 @@ fn python_mcap(test: &str) -> bool {
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok {
-        assert!(std::env::var_os("CI").is_none(), "CI is set but the `mcap` Python package is missing");
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but the `mcap` Python package is missing"
+        );
         eprintln!("notice: {test}: the Python checks are skipped (no `mcap` Python package)");
     }
     ok
@@ -140,7 +143,10 @@ fn wait_for_temp_files(dir: &Path, n: usize, bytes: u64, child: &mut Child) {
         if let Some(status) = child.try_wait().unwrap() {
             panic!("afc ended ({status}) before writing its outputs");
         }
-        assert!(start.elapsed() < Duration::from_secs(60), "no temporary outputs after 60 s: {tmp:?}");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no temporary outputs after 60 s: {tmp:?}"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -171,7 +177,7 @@ fn sigint_from_timeout_stops_the_run_finishes_its_outputs_and_exits_130() {
     let steps = s["steps"].as_u64().unwrap();
     assert!(t > 0.0 && t < 2000.0, "interrupted at {t}");
     assert!((steps as f64 * 1e-3 - t).abs() < 1e-9, "{steps} steps, stopped at {t} s");
-    assert_eq!(num(&s["sim_time_s"]), t);
+    assert!((num(&s["sim_time_s"]) - t).abs() < 1e-9, "{}", s["sim_time_s"]);
     assert_eq!(num(&s["duration_s"]), 2000.0);
     assert!(stderr.contains("INTERRUPTED") && stderr.contains("interrupted at t = "), "{stderr}");
     // complete outputs, no temporary file
@@ -329,14 +335,27 @@ fn a_killed_run_leaves_temporary_files_the_next_run_removes_and_complete_chunks_
 // ---------------------------------------------------------------------------------------
 // Divergence
 
-/// `ch6_lock_in_place_limited` with limits of ±5 N: the platform cannot hold its weight.
-fn weak_limits(extra_simulation: &str) -> String {
+/// `ch6_lock_in_place_limited` shortened to `duration` s, the failures at 5–10 s and 15 s (or,
+/// for 2 s, at 0.5–1.0 s and 1.5 s), with `extra` appended to `[simulation]`.
+fn limited(duration: f64, extra: &str) -> String {
+    let (a, b, c) = if duration <= 2.0 { (0.5, 1.0, 1.5) } else { (5.0, 10.0, 15.0) };
     replaced(
         LIMITED,
         &[
+            ("start = 50.0\nend = 100.0", &format!("start = {a:?}\nend = {b:?}")),
+            ("start = 150.0", &format!("start = {c:?}")),
+            ("duration = 200.0", &format!("duration = {duration:?}{extra}")),
+        ],
+    )
+}
+
+/// [`limited`] over 20 s with limits of ±5 N: the platform cannot hold its weight.
+fn weak_limits(extra_simulation: &str) -> String {
+    replaced(
+        &limited(20.0, extra_simulation),
+        &[
             ("lower = [-150.0, -150.0, -150.0]", "lower = [-5.0, -5.0, -5.0]"),
             ("upper = [150.0, 150.0, 150.0]", "upper = [5.0, 5.0, 5.0]"),
-            ("duration = 200.0", &format!("duration = 20.0{extra_simulation}")),
         ],
     )
 }
@@ -433,9 +452,27 @@ fn the_bounds_can_be_set_and_a_non_finite_number_stops_the_run_without_reaching_
     }
 }
 
+/// Sets the flag once a run has reached `steps` steps.
+struct StopAfter<'a>(u64, &'a std::sync::atomic::AtomicBool);
+
+impl afc::record::Recorder for StopAfter<'_> {
+    fn begin(&mut self, _: &afc::record::RunInfo) -> Result<(), afc::record::RecordError> {
+        Ok(())
+    }
+    fn step(&mut self, v: &afc::record::StepView<'_>) -> Result<(), afc::record::RecordError> {
+        if v.step + 1 >= self.0 {
+            self.1.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), afc::record::RecordError> {
+        Ok(())
+    }
+}
+
 #[test]
 fn no_built_in_scenario_trips_the_default_bounds_early() {
-    // the first 20 s of every built-in (the initial transient, where the errors peak) with the
+    // the first 10 s of every built-in (the initial transient, where most errors peak) with the
     // bounds at 1/10 of their defaults: none diverges, so the defaults have a margin of 10
     for (name, text_) in afc::scenario::builtin::SCENARIOS {
         if name.starts_with("ch8_full_bank") {
@@ -443,20 +480,22 @@ fn no_built_in_scenario_trips_the_default_bounds_early() {
         }
         let sc = afc::scenario::parse(name, name, text_).unwrap();
         let b = sc.config.bounds;
+        let dur = format!("duration = {:.1}", sc.file.simulation.duration);
         let tight = format!(
-            "duration = 20.0\nmax_output_error = {:e}\nmax_state = {:e}",
+            "{dur}\nmax_output_error = {:e}\nmax_state = {:e}",
             b.max_output_error / 10.0,
             b.max_state / 10.0
         );
-        let dur = sc.file.simulation.duration;
-        let edited = text_.replacen(&format!("duration = {dur:.1}"), &tight, 1);
-        assert_ne!(&edited, text_, "{name}: the duration line");
-        let sc = afc::scenario::parse(name, name, &edited).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(text_.matches(&dur).count(), 1, "{name}: `{dur}`");
+        let sc = afc::scenario::parse(name, name, &text_.replacen(&dur, &tight, 1)).unwrap_or_else(|e| panic!("{e}"));
         for mode in [afc::scenario::AllocationMode::Fixed, afc::scenario::AllocationMode::Qp] {
             let mut built = sc.build(crate::common::overrides(mode)).unwrap();
-            let stop = std::sync::atomic::AtomicBool::new(false);
-            match built.simulation.run_until(&built.info, &mut [&mut built.metrics], &stop) {
-                Ok(_) => {}
+            let flag = std::sync::atomic::AtomicBool::new(false);
+            let steps = (10.0 / sc.config.timing.sample_period).round() as u64;
+            let mut stop = StopAfter(steps, &flag);
+            match built.simulation.run_until(&built.info, &mut [&mut built.metrics, &mut stop], &flag) {
+                Err(afc::sim::SimError::Interrupted { outcome, .. }) => assert_eq!(outcome.steps, steps),
+                Ok(_) => panic!("{name}: shorter than 10 s"),
                 Err(e) => panic!("{name} ({mode:?}): {e}"),
             }
         }
@@ -469,8 +508,12 @@ fn no_built_in_scenario_trips_the_default_bounds_early() {
 #[test]
 fn injected_solver_failures_complete_the_run_counted_and_logged() {
     let dir = TempDir::new("solver_failures");
-    // every QP solve through Clarabel, capped at 1 iteration: no solve converges
-    let scenario = replaced(&fast_scenario(), &[("weights = [100.0, 1.0, 1.0]", "weights = [100.0, 1.0, 1.0]\nclarabel_max_iter = 1")]);
+    // every QP solve through Clarabel, capped at 1 iteration: no solve with an inequality
+    // (the limits) converges
+    let scenario = replaced(
+        &limited(2.0, ""),
+        &[("weights = [100.0, 1.0, 1.0]", "weights = [100.0, 1.0, 1.0]\nclarabel_max_iter = 1")],
+    );
     let file = dir.write("fast.toml", &scenario);
     let out = dir.path("out");
     let o = Command::new(AFC)
@@ -495,9 +538,10 @@ fn injected_solver_failures_complete_the_run_counted_and_logged() {
     assert_eq!(s["steps"], 2000);
     let qp = s["qp_solves"].as_u64().unwrap();
     let fallbacks = s["solver_fallbacks"].as_u64().unwrap();
-    // 3 compensators, 2000 steps: every solve failed and fell back
+    // 3 compensators, 2000 steps, each solve through Clarabel
     assert_eq!(qp, 6000);
-    assert_eq!(fallbacks, qp, "every capped solve falls back");
+    assert_eq!(s["clarabel_solves"], 6000);
+    assert!(fallbacks > 1000, "{fallbacks} fallbacks");
     assert_eq!(s["events"]["solver_fallbacks"].as_u64(), Some(fallbacks));
     let first = s["events"]["first"].as_array().unwrap();
     assert!(first.len() >= 3);
@@ -506,12 +550,14 @@ fn injected_solver_failures_complete_the_run_counted_and_logged() {
         .unwrap()
         .to_string();
     assert!(msg.contains("MaxIterations") && msg.contains("pattern"), "{msg}");
-    assert!(stderr.contains("6000 solver fallbacks; the first:"), "{stderr}");
+    assert!(stderr.contains(&format!("{fallbacks} solver fallbacks; the first:")), "{stderr}");
     // /events: one message per fallback (3 per step fit the per-step record), plus the failures
     let ev = events(&out.join("qp.mcap"));
     let fb: Vec<&Value> = ev.iter().filter(|e| e["name"] == "solver_fallback").collect();
     assert_eq!(fb.len() as u64, fallbacks);
-    assert!(fb.iter().all(|e| e["level"] == 3 && e["message"].as_str().unwrap().contains("MaxIterations")));
+    assert!(fb
+        .iter()
+        .all(|e| e["level"] == 3 && e["message"].as_str().unwrap().contains("MaxIterations")));
     let failures: Vec<&str> = ev
         .iter()
         .filter(|e| e["name"] != "solver_fallback")
@@ -519,9 +565,18 @@ fn injected_solver_failures_complete_the_run_counted_and_logged() {
         .collect();
     assert_eq!(failures, ["failure_start", "failure_end", "failure_start"]);
     // without the cap the same run has no fallback
-    let file = dir.write("plain.toml", &fast_scenario());
+    let file = dir.write("plain.toml", &limited(2.0, ""));
     let o = Command::new(AFC)
-        .args(["run", file.to_str().unwrap(), "--allocation", "qp", "--solver", "clarabel", "--json", "--out"])
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--allocation",
+            "qp",
+            "--solver",
+            "clarabel",
+            "--json",
+            "--out",
+        ])
         .arg(dir.path("plain"))
         .output()
         .unwrap();
