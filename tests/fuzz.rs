@@ -196,7 +196,7 @@ fn at_path<'a>(v: &'a mut toml::Value, path: &[Seg]) -> Option<&'a mut toml::Val
     Some(cur)
 }
 
-const ROUND_TRIP_CASES: u32 = 400;
+const ROUND_TRIP_CASES: u32 = 1000;
 
 #[test]
 fn valid_perturbed_scenarios_round_trip_through_serialize_and_parse() {
@@ -238,7 +238,7 @@ fn valid_perturbed_scenarios_round_trip_through_serialize_and_parse() {
 // ---------------------------------------------------------------------------------------
 // Byte-level mutations
 
-const BYTE_CASES: u32 = 1500;
+const BYTE_CASES: u32 = 4000;
 
 #[derive(Debug, Clone)]
 enum ByteOp {
@@ -324,7 +324,7 @@ fn byte_level_mutations_never_panic() {
 // ---------------------------------------------------------------------------------------
 // Structural mutations
 
-const STRUCTURE_CASES: u32 = 1500;
+const STRUCTURE_CASES: u32 = 4000;
 
 #[derive(Debug, Clone)]
 enum TreeOp {
