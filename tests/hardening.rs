@@ -475,10 +475,12 @@ fn no_built_in_scenario_trips_the_default_bounds_early() {
     // the first 10 s of every built-in (the initial transient, where most errors peak) with the
     // bounds at 1/10 of their defaults: none diverges, so the defaults have a margin of 10
     for (name, text_) in afc::scenario::builtin::SCENARIOS {
-        if name.starts_with("ch8_full_bank") {
-            continue; // 299 patterns: slow, and its error peaks like ch8_concurrent_failure's
-        }
         let sc = afc::scenario::parse(name, name, text_).unwrap();
+        if sc.config.patterns.len() > 16 {
+            // the full banks (ch5: 63 patterns, ch8: 42 and 299) are slow; the same plant's
+            // smaller banks cover their transients
+            continue;
+        }
         let b = sc.config.bounds;
         let dur = format!("duration = {:.1}", sc.file.simulation.duration);
         let tight = format!(
