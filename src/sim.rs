@@ -10,6 +10,13 @@
 //!
 //! A run is a value: [`Simulation`] owns its plant, controller and workspaces, shares nothing,
 //! and gives the same result bit for bit every time (wall-clock timings aside).
+//!
+//! A run can stop early in two orderly ways, both at a step boundary and both with every
+//! recorder finished up to there: a requested stop ([`crate::interrupt`]; one atomic load per
+//! step) ends it as [`SimError::Interrupted`], and a value that leaves its bound or stops being
+//! finite ([`crate::divergence`]) as [`SimError::Diverged`] — checked before a step is
+//! published, so no such value reaches a recorder. Each step's events (failures starting or
+//! ending, solver fallbacks) go to [`Recorder::event`] after the step.
 
 use crate::control::{Bank, BankError, Family, FamilySignals, PatternView, Reference};
 use crate::divergence::{first_non_finite, Divergence, DivergenceBounds, EstimateKind, Quantity};
