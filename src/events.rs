@@ -157,13 +157,17 @@ pub struct EventEntry {
 
 /// How many events the summary lists.
 pub const SUMMARY_EVENTS: usize = 10;
+/// How many solver fallbacks the summary lists (besides the first events).
+pub const SUMMARY_FALLBACKS: usize = 5;
 
-/// A recorder that keeps the first [`SUMMARY_EVENTS`] events and counts them all by kind.
+/// A recorder that keeps the first [`SUMMARY_EVENTS`] events and the first
+/// [`SUMMARY_FALLBACKS`] solver fallbacks, and counts them all by kind.
 /// Its storage is reserved at `begin`, so a run allocates only for the first few events.
 #[derive(Debug, Default)]
 pub struct EventLog {
     patterns: Vec<String>,
     pub first: Vec<EventEntry>,
+    pub first_fallbacks: Vec<EventEntry>,
     pub failures: u64,
     pub fallbacks: u64,
     pub total: u64,
@@ -173,6 +177,7 @@ impl Recorder for EventLog {
     fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError> {
         self.patterns = info.patterns.iter().map(|p| p.name.clone()).collect();
         self.first = Vec::with_capacity(SUMMARY_EVENTS);
+        self.first_fallbacks = Vec::with_capacity(SUMMARY_FALLBACKS);
         Ok(())
     }
     fn step(&mut self, _: &StepView<'_>) -> Result<(), RecordError> {
@@ -186,13 +191,18 @@ impl Recorder for EventLog {
             RunEvent::FallbacksNotListed { count, .. } => self.fallbacks += u64::from(*count),
             _ => {}
         }
+        let entry = || EventEntry {
+            t: e.t(),
+            level: e.level(),
+            kind: e.kind(),
+            message: e.message(&self.patterns),
+        };
+        let fallback = matches!(e, RunEvent::Fallback { .. } | RunEvent::FallbacksNotListed { .. });
+        if fallback && self.first_fallbacks.len() < SUMMARY_FALLBACKS {
+            self.first_fallbacks.push(entry());
+        }
         if self.first.len() < SUMMARY_EVENTS {
-            self.first.push(EventEntry {
-                t: e.t(),
-                level: e.level(),
-                kind: e.kind(),
-                message: e.message(&self.patterns),
-            });
+            self.first.push(entry());
         }
         Ok(())
     }

@@ -70,6 +70,8 @@ pub struct EventsReport {
     pub solver_fallbacks: u64,
     /// the first few, in order
     pub first: Vec<EventEntry>,
+    /// the first few solver fallbacks
+    pub first_fallbacks: Vec<EventEntry>,
 }
 
 impl From<&EventLog> for EventsReport {
@@ -79,6 +81,7 @@ impl From<&EventLog> for EventsReport {
             failures: log.failures,
             solver_fallbacks: log.fallbacks,
             first: log.first.clone(),
+            first_fallbacks: log.first_fallbacks.clone(),
         }
     }
 }
@@ -141,7 +144,7 @@ impl RunReport {
         let e = &self.events;
         if e.solver_fallbacks > 0 {
             lines.push(format!("{mode}: {} solver fallbacks; the first:", e.solver_fallbacks));
-            for entry in e.first.iter().filter(|x| x.kind == "solver_fallback") {
+            for entry in &e.first_fallbacks {
                 lines.push(format!("  {}", entry.message));
             }
         }

@@ -545,12 +545,10 @@ fn injected_solver_failures_complete_the_run_counted_and_logged() {
     assert_eq!(s["clarabel_solves"], 6000);
     assert!(fallbacks > 1000, "{fallbacks} fallbacks");
     assert_eq!(s["events"]["solver_fallbacks"].as_u64(), Some(fallbacks));
-    let first = s["events"]["first"].as_array().unwrap();
-    assert!(first.len() >= 3);
-    let msg = first.iter().find(|e| e["kind"] == "solver_fallback").expect("fallbacks listed")["message"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let first = s["events"]["first_fallbacks"].as_array().unwrap();
+    assert_eq!(first.len(), 5);
+    assert!(first.iter().all(|e| e["kind"] == "solver_fallback" && e["level"] == "warning"));
+    let msg = first[0]["message"].as_str().unwrap().to_string();
     assert!(msg.contains("MaxIterations") && msg.contains("pattern"), "{msg}");
     assert!(stderr.contains(&format!("{fallbacks} solver fallbacks; the first:")), "{stderr}");
     // /events: one message per fallback (3 per step fit the per-step record), plus the failures
