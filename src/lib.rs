@@ -10,10 +10,12 @@
 // so that NaN fails every check.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod campaign;
 pub mod control;
 pub mod failures;
 pub mod metrics;
 pub mod plants;
+pub mod progress;
 pub mod record;
 pub mod report;
 pub mod scenario;

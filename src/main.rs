@@ -4,7 +4,10 @@
 
 use afc::metrics::Summary;
 use afc::record::csv::CsvRecorder;
+use afc::progress::Progress;
 use afc::record::mcap::McapRecorder;
+use afc::record::plot::read_trace;
+use afc::record::svg::compare_figure;
 use afc::record::svg::SvgPlotRecorder;
 use afc::record::Recorder;
 use afc::scenario::{self, builtin, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
@@ -41,6 +44,9 @@ struct RunArgs {
     /// also write the trajectory as CSV (<out>/<allocation>.csv)
     #[arg(long)]
     csv: bool,
+    /// no progress bar (one is shown on a terminal for runs longer than about a second)
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Subcommand)]
@@ -61,11 +67,34 @@ enum Command {
     },
     /// List the built-in scenarios (and any others in ./scenarios).
     List,
+    /// Fault-injection campaign: draw variants from the scenario's [sweep] table and run them
+    /// in parallel (runs.csv, runs.json, summary.json, worst/); or, with --limit-scale, a
+    /// limit sweep (limits.csv, limits.json, limits.svg).
+    Sweep(afc::campaign::cli::SweepArgs),
+    /// Join shard folders of `afc sweep --shard` into one campaign folder.
+    SweepMerge(afc::campaign::cli::MergeArgs),
+    /// Redraw a run's figure from its MCAP log.
+    Plot {
+        /// the run's log (<out>/<allocation>.mcap)
+        mcap: PathBuf,
+        /// the figure to write [the log's path with .svg]
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 enum Failure {
     Input(String),
     Run(String),
+}
+
+impl From<afc::campaign::CampaignError> for Failure {
+    fn from(e: afc::campaign::CampaignError) -> Self {
+        match e {
+            afc::campaign::CampaignError::Input(m) => Failure::Input(m),
+            other => Failure::Run(other.to_string()),
+        }
+    }
 }
 
 impl From<ScenarioError> for Failure {
@@ -83,10 +112,14 @@ fn main() -> ExitCode {
             out: None,
             json: false,
             csv: false,
+            quiet: false,
         }),
         Some(Command::Run { args, allocation }) => run(args, allocation),
         Some(Command::Compare { args }) => compare(args),
         Some(Command::List) => list(),
+        Some(Command::Sweep(args)) => sweep(args),
+        Some(Command::SweepMerge(args)) => afc::campaign::cli::sweep_merge(args).map_err(Failure::from),
+        Some(Command::Plot { mcap, out }) => plot(&mcap, out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -128,7 +161,7 @@ fn overrides(allocation: Option<AllocationMode>, solver: Option<SolverChoice>) -
 
 /// Builds and runs one configuration, writing `<out>/<mode>.mcap` and `<mode>.svg` (and
 /// `<mode>.csv` when asked), each atomically.
-fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(Summary, Vec<String>), Failure> {
+fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool, progress: &Progress) -> Result<(Summary, Vec<String>), Failure> {
     let mut built = sc.build(ov)?;
     let mode = sc.mode(ov).name();
     let mcap_path = out_dir.join(format!("{mode}.mcap"));
@@ -137,8 +170,9 @@ fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool) -> Result<(S
     let mut mcap = McapRecorder::new(&mcap_path, built.record_period);
     let mut svg = SvgPlotRecorder::new(&svg_path, built.record_period);
     let mut csv_rec = CsvRecorder::new(&csv_path, built.record_period);
+    let mut bar = progress.sim(mode);
     let outcome = {
-        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics, &mut mcap, &mut svg];
+        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics, &mut mcap, &mut svg, &mut bar];
         if csv {
             recorders.push(&mut csv_rec);
         }
@@ -165,10 +199,11 @@ fn run(args: RunArgs, allocation: Option<AllocationMode>) -> Result<(), Failure>
         out,
         json,
         csv,
+        quiet,
     } = args;
     let sc = load(&scenario)?;
     let out = default_out(&sc, out);
-    let (summary, notes) = execute(&sc, overrides(allocation, solver), &out, csv)?;
+    let (summary, notes) = execute(&sc, overrides(allocation, solver), &out, csv, &Progress::new(quiet))?;
     let table = afc::report::table(&sc.config.description, &[&summary], &notes);
     if json {
         eprint!("{table}");
@@ -186,18 +221,32 @@ fn compare(args: RunArgs) -> Result<(), Failure> {
         out,
         json,
         csv,
+        quiet,
     } = args;
     let sc = load(&scenario)?;
     let out = default_out(&sc, out);
+    let progress = Progress::new(quiet);
     // Two independent runs, one per core.
     let (fixed, qp) = std::thread::scope(|s| {
-        let f = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Fixed), solver), &out, csv));
-        let q = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Qp), solver), &out, csv));
+        let f = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Fixed), solver), &out, csv, &progress));
+        let q = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Qp), solver), &out, csv, &progress));
         (f.join().expect("fixed run thread"), q.join().expect("qp run thread"))
     });
     let (fixed, notes) = fixed?;
     let (qp, _) = qp?;
-    let table = afc::report::table(&sc.config.description, &[&fixed, &qp], &notes);
+    // fixed and QP overlaid, drawn from the two logs
+    let compare_svg = out.join("compare.svg");
+    let traces = [out.join("fixed.mcap"), out.join("qp.mcap")]
+        .iter()
+        .map(|p| read_trace(p))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure::Run(e.to_string()))?;
+    let limits = (&sc.config.limits.lower[..], &sc.config.limits.upper[..]);
+    compare_figure(&[("fixed", &traces[0]), ("qp", &traces[1])], limits, &compare_svg)
+        .and_then(|svg| afc::record::write_atomic(&compare_svg, svg.as_bytes()))
+        .map_err(|e| Failure::Run(e.to_string()))?;
+    let mut table = afc::report::table(&sc.config.description, &[&fixed, &qp], &notes);
+    table.push_str(&format!("compare figure: {}\n", compare_svg.display()));
     if json {
         eprint!("{table}");
         println!(
@@ -207,6 +256,21 @@ fn compare(args: RunArgs) -> Result<(), Failure> {
     } else {
         print!("{table}");
     }
+    Ok(())
+}
+
+fn sweep(args: afc::campaign::cli::SweepArgs) -> Result<(), Failure> {
+    let sc = load(&args.scenario)?;
+    Ok(afc::campaign::cli::sweep(sc, args)?)
+}
+
+/// `afc plot`: the run's figure, redrawn from its log.
+fn plot(mcap: &Path, out: Option<PathBuf>) -> Result<(), Failure> {
+    let out = out.unwrap_or_else(|| mcap.with_extension("svg"));
+    let trace = read_trace(mcap).map_err(|e| Failure::Input(e.to_string()))?;
+    let svg = trace.figure(&out).map_err(|e| Failure::Run(e.to_string()))?;
+    afc::record::write_atomic(&out, svg.as_bytes()).map_err(|e| Failure::Run(e.to_string()))?;
+    println!("written: {}", out.display());
     Ok(())
 }
 

@@ -17,6 +17,9 @@ pub enum RunProblem {
     ActuatorIndex { pattern: String, index: usize, actuators: usize },
     #[error("parameter `{key}` given twice with different values: `{first}` and `{second}`")]
     ParameterConflict { key: String, first: String, second: String },
+    /// runs drawn together (a compare figure) do not fit together
+    #[error("{0}")]
+    Mismatch(String),
 }
 
 /// A step that does not fit its run. `field` names the field as a path into [`StepView`]

@@ -36,6 +36,7 @@
 
 pub mod csv;
 pub mod mcap;
+pub mod plot;
 pub mod svg;
 
 mod check;
@@ -49,6 +50,15 @@ use std::fmt;
 use std::path::PathBuf;
 
 pub use check::{RunProblem, StepFault, StepShape};
+
+/// Writes `bytes` to `path` atomically (a temporary file next to it, synced and renamed onto
+/// it): a half-written file never appears at `path`. For outputs that are not recorders
+/// (campaign tables, redrawn figures).
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), RecordError> {
+    let mut f = file::OutputFile::create(path)?;
+    f.put(bytes)?;
+    f.commit()
+}
 pub use session::FileRecorder;
 
 use crate::control::{AllocationMode, PatternView, StepStats};

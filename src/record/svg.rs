@@ -68,10 +68,16 @@ pub type SvgPlotRecorder = FileRecorder<SvgFormat>;
 // ---------------------------------------------------------------------------------------
 // recording
 
-/// The SVG format of [`SvgPlotRecorder`]: the curves, reduced as they come, and the failure
-/// windows; the figure is drawn at `finish`.
+/// The SVG format of [`SvgPlotRecorder`]: the run's [`Trace`], drawn at `finish`.
 pub struct SvgFormat {
     file: OutputFile,
+    trace: Trace,
+}
+
+/// What a run's figure is drawn from: the curves, reduced as they come (outputs, references,
+/// error norm, applied efforts, χ means), and the failure windows. Filled by the SVG recorder
+/// during a run, or from a run's MCAP log ([`super::plot`]).
+pub struct Trace {
     info: RunInfo,
     every: u64,
     /// the plotted values of a step: outputs, references, error norm, applied efforts, χ means
@@ -82,8 +88,97 @@ pub struct SvgFormat {
     t_last: f64,
 }
 
+impl Trace {
+    /// An empty trace of a run recorded every `every` control steps.
+    pub fn new(info: &RunInfo, every: u64) -> Self {
+        let len = Layout::of(info).len();
+        Trace {
+            info: info.clone(),
+            every,
+            sample: Vec::with_capacity(len),
+            reducer: Reducer::new(info.duration, len),
+            failures: Failures::new(info.actuators),
+            t_first: None,
+            t_last: 0.0,
+        }
+    }
+
+    pub fn info(&self) -> &RunInfo {
+        &self.info
+    }
+
+    /// The failed set at time `t` (every control step, or every recorded one).
+    pub fn observe_failures(&mut self, t: f64, failed: &[bool]) {
+        self.failures.observe(t, failed);
+    }
+
+    /// A recorded step: per output its value and reference, the error norm, per actuator the
+    /// applied effort, per pattern the mean χ.
+    pub fn push(&mut self, t: f64, output: &[f64], reference: &[f64], error_norm: f64, applied: &[f64], chi_means: impl Iterator<Item = f64>) {
+        self.t_first.get_or_insert(t);
+        self.t_last = t;
+        let s = &mut self.sample;
+        s.clear();
+        s.extend_from_slice(output);
+        s.extend_from_slice(reference);
+        s.push(error_norm);
+        s.extend_from_slice(applied);
+        s.extend(chi_means);
+        self.reducer.push(t, &self.sample);
+    }
+
+    /// The time span (first recorded time, max(last, duration)) and the closed failure
+    /// windows; `None` before the first step.
+    fn closed(&self) -> Option<(f64, f64, Vec<Window>)> {
+        let t0 = self.t_first?;
+        let t1 = self.t_last.max(self.info.duration);
+        let mut windows = self.failures.windows.clone();
+        if let Some((start, actuators)) = &self.failures.open {
+            windows.push(Window {
+                start: *start,
+                end: t1,
+                actuators: actuators.clone(),
+            });
+        }
+        Some((t0, t1, windows))
+    }
+
+    fn points(&self) -> Vec<Vec<(f64, f64)>> {
+        (0..Layout::of(&self.info).len()).map(|s| self.reducer.points(s)).collect()
+    }
+
+    /// The run's figure (see the [module docs](self)), written to `path` in messages.
+    pub fn figure(&self, path: &std::path::Path) -> Result<String, RecordError> {
+        let (t0, t1, windows) = self.closed().ok_or_else(|| RecordError::NothingToPlot { path: path.to_path_buf() })?;
+        let info = &self.info;
+        let chart = Chart {
+            title: format!("{} \u{2014} {} allocation", info.scenario, info.allocation.name()),
+            subtitle: format!(
+                "{} \u{b7} {} controller \u{b7} T_s = {} s, plotted every {} step{} (at most {} points per \
+                 curve) \u{b7} shaded: actuator failures",
+                info.system,
+                info.family,
+                info.sample_period,
+                self.every,
+                if self.every == 1 { "" } else { "s" },
+                MAX_POINTS
+            ),
+            x: Axis::time(t0, t1),
+            shaded: shading(&windows),
+            panels: run_panels(info, &self.points(), None),
+        };
+        chart.render().map_err(|(series, t, value)| RecordError::Plot {
+            path: path.to_path_buf(),
+            series,
+            t,
+            value,
+        })
+    }
+}
+
+
 /// Where the series of a run sit in a sample.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, PartialEq)]
 struct Layout {
     n: usize,
     m: usize,
@@ -118,6 +213,7 @@ impl Layout {
     }
 }
 
+
 impl Format for SvgFormat {
     fn validate(info: &RunInfo, _: &Setup) -> Result<(), RunProblem> {
         if info.duration.is_finite() && info.duration > 0.0 {
@@ -128,57 +224,26 @@ impl Format for SvgFormat {
     }
 
     fn begin(file: OutputFile, info: &RunInfo, setup: &Setup) -> Result<Self, RecordError> {
-        let len = Layout::of(info).len();
         Ok(SvgFormat {
             file,
-            info: info.clone(),
-            every: setup.every,
-            sample: Vec::with_capacity(len),
-            reducer: Reducer::new(info.duration, len),
-            failures: Failures::new(info.actuators),
-            t_first: None,
-            t_last: 0.0,
+            trace: Trace::new(info, setup.every),
         })
     }
 
     /// Failure windows are tracked at every control step.
     fn observe(&mut self, view: &StepView<'_>) {
-        self.failures.observe(view.t, view.failed);
+        self.trace.observe_failures(view.t, view.failed);
     }
 
     fn write(&mut self, view: &StepView<'_>) -> Result<(), RecordError> {
-        self.t_first.get_or_insert(view.t);
-        self.t_last = view.t;
-        let s = &mut self.sample;
-        s.clear();
-        s.extend_from_slice(view.output);
-        s.extend_from_slice(view.reference);
-        s.push(view.error_norm);
-        s.extend_from_slice(view.applied);
-        s.extend(view.patterns.iter().map(|p| chi_mean(p.chi)));
-        self.reducer.push(view.t, &self.sample);
+        let chi = view.patterns.iter().map(|p| chi_mean(p.chi));
+        self.trace
+            .push(view.t, view.output, view.reference, view.error_norm, view.applied, chi);
         Ok(())
     }
 
     fn finish(mut self) -> Result<OutputFile, RecordError> {
-        let path = || self.file.target().to_path_buf();
-        let t0 = self.t_first.ok_or_else(|| RecordError::NothingToPlot { path: path() })?;
-        let t1 = self.t_last.max(self.info.duration);
-        self.failures.close(t1);
-        let figure = Figure {
-            info: &self.info,
-            every: self.every,
-            reducer: &self.reducer,
-            windows: &self.failures.windows,
-            t0,
-            t1,
-        };
-        let svg = figure.render().map_err(|(series, t, value)| RecordError::Plot {
-            path: path(),
-            series,
-            t,
-            value,
-        })?;
+        let svg = self.trace.figure(self.file.target())?;
         self.file.put(svg.as_bytes())?;
         Ok(self.file)
     }
@@ -330,13 +395,13 @@ const PANEL_H: f64 = 150.0;
 const GAP: f64 = 18.0;
 const BOTTOM: f64 = 50.0;
 
-const PALETTE: [&str; 10] = [
+pub(crate) const PALETTE: [&str; 10] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
 ];
 const REFERENCE: &str = "#222222";
 const REFERENCE_DASH: &str = "6 4";
 /// line styles of the curves of one panel, in turn
-const STYLES: [Option<&str>; 4] = [None, Some("7 4"), Some("9 3 2 3"), Some("2 3")];
+pub(crate) const STYLES: [Option<&str>; 4] = [None, Some("7 4"), Some("9 3 2 3"), Some("2 3")];
 
 fn dash_attr(dash: Option<&str>) -> String {
     dash.map(|d| format!(" stroke-dasharray=\"{d}\"")).unwrap_or_default()
@@ -362,13 +427,14 @@ impl TimeAxis {
         }
     }
 
+    #[cfg(test)]
     fn x(&self, t: f64) -> f64 {
         LEFT + (t - self.t0) / (self.t1 - self.t0) * PLOT_W
     }
 }
 
 #[derive(Debug, Clone, Copy)]
-enum Scale {
+pub(crate) enum Scale {
     Linear {
         lo: f64,
         hi: f64,
@@ -382,7 +448,7 @@ enum Scale {
 
 impl Scale {
     /// A linear scale over the data, padded by 4 % on each side.
-    fn linear(lo: f64, hi: f64) -> Self {
+    pub(crate) fn linear(lo: f64, hi: f64) -> Self {
         let (lo, hi) = if hi - lo > 1e-12 * lo.abs().max(hi.abs()).max(1e-300) {
             (lo, hi)
         } else {
@@ -397,7 +463,7 @@ impl Scale {
     }
 
     /// A log scale over whole decades covering the data (clamped at [`ERROR_FLOOR`]).
-    fn log(lo: f64, hi: f64) -> Self {
+    pub(crate) fn log(lo: f64, hi: f64) -> Self {
         // a tolerance, so that an exact power of ten is its own decade bound
         let lo = (lo.max(ERROR_FLOOR).log10() + 1e-9).floor() as i32;
         let hi = (hi.max(ERROR_FLOOR).log10() - 1e-9).ceil() as i32;
@@ -450,7 +516,7 @@ fn nice_step(range: f64, target: usize) -> f64 {
 }
 
 /// Ticks at the multiples of a nice step inside [lo, hi], with labels.
-fn linear_ticks(lo: f64, hi: f64, target: usize) -> Vec<(f64, String)> {
+pub(crate) fn linear_ticks(lo: f64, hi: f64, target: usize) -> Vec<(f64, String)> {
     let step = nice_step(hi - lo, target);
     if !(step.is_finite() && step > 0.0) {
         return Vec::new();
@@ -530,125 +596,339 @@ fn line(out: &mut String, [x1, x2]: [f64; 2], [y1, y2]: [f64; 2], stroke: &str) 
     let _ = writeln!(out, "\" stroke=\"{stroke}\"/>");
 }
 
-struct Line {
-    label: String,
-    color: &'static str,
+/// Physical units of a system's outputs and of its actuators' efforts (by the system's name;
+/// empty for a system this table does not know).
+pub fn units(system: &str, outputs: &[String]) -> (Vec<&'static str>, &'static str) {
+    let angle = |o: &String| o.starts_with("theta") || o == "roll" || o == "pitch";
+    let (out, effort): (Vec<&'static str>, &'static str) = match system {
+        "platform_ch4" | "platform_ch6" | "manipulator_ch7" | "helicopter_ch8" | "hexapod_ch5" => (
+            outputs.iter().map(|o| if angle(o) { "rad" } else { "m" }).collect(),
+            if matches!(system, "manipulator_ch7" | "helicopter_ch8") { "N\u{b7}m" } else { "N" },
+        ),
+        _ => (vec![""; outputs.len()], ""),
+    };
+    (out, effort)
+}
+
+/// `label (unit)`, or the label alone without a unit.
+pub(crate) fn with_unit(label: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        label.to_string()
+    } else {
+        format!("{label} ({unit})")
+    }
+}
+
+/// The unit of the error norm: the outputs' common unit, or "output units" when they differ.
+pub(crate) fn norm_unit<'a>(units: &[&'a str]) -> &'a str {
+    match units.split_first() {
+        Some((first, rest)) if rest.iter().all(|u| u == first) => first,
+        Some(_) => "output units",
+        None => "",
+    }
+}
+
+/// A curve of a panel.
+pub(crate) struct Line {
+    pub label: String,
+    pub color: &'static str,
     /// `stroke-dasharray`, None for solid
-    dash: Option<&'static str>,
-    series: usize,
+    pub dash: Option<&'static str>,
+    /// (x, y) in data units
+    pub points: Vec<(f64, f64)>,
+    /// draw a marker at every point: filled (true) or hollow (false)
+    pub markers: Option<Vec<bool>>,
 }
 
-struct Panel {
-    ylabel: String,
-    scale: Scale,
-    lines: Vec<Line>,
+/// A horizontal (`y`) or vertical (`x`) reference line across a panel, with its legend label
+/// (`None`: no legend entry).
+pub(crate) struct Rule {
+    pub at: f64,
+    pub vertical: bool,
+    pub color: &'static str,
+    pub dash: Option<&'static str>,
+    pub label: Option<String>,
 }
 
-struct Figure<'a> {
-    info: &'a RunInfo,
-    every: u64,
-    reducer: &'a Reducer,
-    windows: &'a [Window],
-    t0: f64,
-    t1: f64,
+pub(crate) struct Panel {
+    pub ylabel: String,
+    pub scale: Scale,
+    pub lines: Vec<Line>,
+    pub rules: Vec<Rule>,
 }
 
-impl Figure<'_> {
-    fn panels(&self, points: &[Vec<(f64, f64)>]) -> Vec<Panel> {
-        let l = Layout::of(self.info);
-        let range = |series: &[usize]| {
-            let mut lo = f64::INFINITY;
-            let mut hi = f64::NEG_INFINITY;
-            for &s in series {
-                for &(_, v) in &points[s] {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                }
-            }
-            if lo > hi {
-                (0.0, 1.0)
-            } else {
-                (lo, hi)
-            }
-        };
-        let mut panels = Vec::new();
-        for (i, name) in self.info.output_names.iter().enumerate() {
-            let (lo, hi) = range(&[l.output(i), l.reference(i)]);
-            panels.push(Panel {
-                ylabel: name.clone(),
-                scale: Scale::linear(lo, hi),
-                lines: vec![
-                    Line {
-                        label: name.clone(),
-                        color: PALETTE[i % PALETTE.len()],
-                        dash: None,
-                        series: l.output(i),
-                    },
-                    Line {
-                        label: format!("{name} reference"),
-                        color: REFERENCE,
-                        dash: Some(REFERENCE_DASH),
-                        series: l.reference(i),
-                    },
-                ],
-            });
+impl Panel {
+    pub(crate) fn new(ylabel: String, scale: Scale, lines: Vec<Line>) -> Self {
+        Panel {
+            ylabel,
+            scale,
+            lines,
+            rules: Vec::new(),
         }
-        let (lo, hi) = range(&[l.error_norm()]);
-        panels.push(Panel {
-            ylabel: "\u{2016}y \u{2212} y_r\u{2016}\u{2082}".to_string(),
-            scale: Scale::log(lo, hi),
-            lines: vec![Line {
-                label: "error norm".to_string(),
-                color: PALETTE[0],
-                dash: None,
-                series: l.error_norm(),
-            }],
-        });
-        let applied: Vec<usize> = (0..l.m).map(|j| l.applied(j)).collect();
-        let (lo, hi) = range(&applied);
-        panels.push(Panel {
-            ylabel: "applied effort".to_string(),
-            scale: Scale::linear(lo, hi),
-            lines: (0..l.m)
-                .map(|j| Line {
-                    label: format!("u{}", j + 1),
-                    color: PALETTE[j % PALETTE.len()],
-                    dash: STYLES[j % STYLES.len()],
-                    series: l.applied(j),
-                })
-                .collect(),
-        });
-        let chi: Vec<usize> = (0..l.patterns).map(|p| l.chi(p)).collect();
-        let (lo, hi) = range(&chi);
-        panels.push(Panel {
-            ylabel: "mean \u{3c7}".to_string(),
-            scale: Scale::linear(lo.min(0.0), hi.max(1.0)),
-            lines: self
-                .info
-                .patterns
-                .iter()
-                .enumerate()
-                .map(|(p, pat)| Line {
-                    label: format!("pattern {}", pat.name),
-                    color: PALETTE[p % PALETTE.len()],
-                    dash: STYLES[p % STYLES.len()],
-                    series: l.chi(p),
-                })
-                .collect(),
-        });
-        panels
     }
 
-    /// The document, or the series, time and value of a point that cannot be drawn.
-    fn render(&self) -> Result<String, (String, f64, f64)> {
-        let l = Layout::of(self.info);
-        let points: Vec<Vec<(f64, f64)>> = (0..l.len()).map(|s| self.reducer.points(s)).collect();
-        let panels = self.panels(&points);
-        let axis = TimeAxis::new(self.t0, self.t1);
-        let count = panels.len() as f64;
-        let height = TOP + count * PANEL_H + (count - 1.0) * GAP + BOTTOM;
-        let panel_top = |k: usize| TOP + k as f64 * (PANEL_H + GAP);
-        let t_ticks = linear_ticks(axis.t0, axis.t1, 10);
+    /// Rows of the legend.
+    fn legend_rows(&self) -> usize {
+        self.lines.len() + self.rules.iter().filter(|r| r.label.is_some()).count()
+    }
+
+    /// The panel's height: [`PANEL_H`], taller when the legend needs it.
+    fn height(&self) -> f64 {
+        PANEL_H.max(12.0 + 16.0 * self.legend_rows() as f64)
+    }
+}
+
+/// The horizontal axis shared by the panels of a chart.
+pub(crate) struct Axis {
+    pub lo: f64,
+    pub hi: f64,
+    pub label: String,
+    pub ticks: Vec<(f64, String)>,
+}
+
+impl Axis {
+    /// The time axis from t0 to t1 (one second if that is empty).
+    pub(crate) fn time(t0: f64, t1: f64) -> Self {
+        let a = TimeAxis::new(t0, t1);
+        Axis {
+            lo: a.t0,
+            hi: a.t1,
+            label: "time (s)".into(),
+            ticks: linear_ticks(a.t0, a.t1, 10),
+        }
+    }
+
+    pub(crate) fn x(&self, v: f64) -> f64 {
+        LEFT + (v - self.lo) / (self.hi - self.lo) * PLOT_W
+    }
+}
+
+/// A shaded span of the horizontal axis with its label above the first panel.
+pub(crate) struct Shade {
+    pub from: f64,
+    pub to: f64,
+    pub label: String,
+}
+
+/// The failure windows as shaded spans.
+fn shading(windows: &[Window]) -> Vec<Shade> {
+    windows
+        .iter()
+        .map(|w| {
+            let names: Vec<String> = w.actuators.iter().map(|j| format!("u{}", j + 1)).collect();
+            Shade {
+                from: w.start,
+                to: w.end,
+                label: format!("{} failed", names.join(", ")),
+            }
+        })
+        .collect()
+}
+
+/// Stacked panels sharing a horizontal axis, with a title, a subtitle and shaded spans.
+pub(crate) struct Chart {
+    pub title: String,
+    pub subtitle: String,
+    pub x: Axis,
+    pub shaded: Vec<Shade>,
+    pub panels: Vec<Panel>,
+}
+
+/// The (lo, hi) of the values of these point lists ((0, 1) for none).
+fn value_range<'a>(lists: impl IntoIterator<Item = &'a [(f64, f64)]>) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for list in lists {
+        for &(_, v) in list {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if lo > hi {
+        (0.0, 1.0)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// How the runs of a figure are drawn: one run, or several overlaid (each with its name and
+/// line style, and for the efforts a panel of its own).
+pub(crate) struct Overlay<'a> {
+    pub name: &'a str,
+    pub points: &'a [Vec<(f64, f64)>],
+    pub dash: Option<&'static str>,
+}
+
+/// The finite actuator limits to draw on the effort panels: (lower, upper) per actuator.
+pub(crate) type Limits<'a> = (&'a [f64], &'a [f64]);
+
+/// The panels of a run's figure: with one run, exactly the single-run figure; with several,
+/// each output panel and the error and χ panels overlay the runs, and each run has its own
+/// effort panel.
+fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -> Vec<Panel> {
+    let l = Layout::of(info);
+    let (out_units, effort_unit) = units(&info.system, &info.output_names);
+    let single = runs.len() == 1;
+    let suffix = |run: &Overlay<'_>| if single { String::new() } else { format!(" {}", run.name) };
+    let curve = |run: &Overlay<'_>, label: String, color, dash, series: usize| Line {
+        label,
+        color,
+        dash,
+        points: run.points[series].clone(),
+        markers: None,
+    };
+    let mut panels = Vec::new();
+    for (i, name) in info.output_names.iter().enumerate() {
+        let (lo, hi) = value_range(runs.iter().flat_map(|r| [&r.points[l.output(i)][..], &r.points[l.reference(i)][..]]));
+        let mut lines: Vec<Line> = runs
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let color = if single { PALETTE[i % PALETTE.len()] } else { PALETTE[k % PALETTE.len()] };
+                curve(r, format!("{name}{}", suffix(r)), color, r.dash, l.output(i))
+            })
+            .collect();
+        lines.push(curve(&runs[0], format!("{name} reference"), REFERENCE, Some(REFERENCE_DASH), l.reference(i)));
+        if !single {
+            // the reference last, so it stays visible over the runs
+            lines.last_mut().expect("a reference").dash = Some("2 3");
+        }
+        panels.push(Panel::new(with_unit(name, out_units[i]), Scale::linear(lo, hi), lines));
+    }
+    let (lo, hi) = value_range(runs.iter().map(|r| &r.points[l.error_norm()][..]));
+    panels.push(Panel::new(
+        with_unit("\u{2016}y \u{2212} y_r\u{2016}\u{2082}", norm_unit(&out_units)),
+        Scale::log(lo, hi),
+        runs.iter()
+            .enumerate()
+            .map(|(k, r)| curve(r, format!("error norm{}", suffix(r)), PALETTE[k % PALETTE.len()], r.dash, l.error_norm()))
+            .collect(),
+    ));
+    for r in runs {
+        let applied: Vec<&[(f64, f64)]> = (0..l.m).map(|j| &r.points[l.applied(j)][..]).collect();
+        let (mut lo, mut hi) = value_range(applied.iter().copied());
+        let mut rules = Vec::new();
+        if let Some((lower, upper)) = limits {
+            let mut bounds: Vec<f64> = lower.iter().chain(upper).copied().filter(|b| b.is_finite()).collect();
+            bounds.sort_by(f64::total_cmp);
+            bounds.dedup();
+            for (k, &b) in bounds.iter().enumerate() {
+                lo = lo.min(b);
+                hi = hi.max(b);
+                let label = (k == 0).then(|| {
+                    let shown: Vec<String> = bounds.iter().map(|b| format!("{b}")).collect();
+                    format!("limits {}", shown.join(", ").replace('-', "\u{2212}"))
+                });
+                rules.push(Rule {
+                    at: b,
+                    vertical: false,
+                    color: FAILURE_TEXT,
+                    dash: Some("4 3"),
+                    label,
+                });
+            }
+        }
+        let title = if single { "applied effort".to_string() } else { format!("effort, {}", r.name) };
+        let mut panel = Panel::new(
+            with_unit(&title, effort_unit),
+            Scale::linear(lo, hi),
+            (0..l.m)
+                .map(|j| curve(r, format!("u{}", j + 1), PALETTE[j % PALETTE.len()], STYLES[j % STYLES.len()], l.applied(j)))
+                .collect(),
+        );
+        panel.rules = rules;
+        panels.push(panel);
+    }
+    let chi: Vec<&[(f64, f64)]> = runs.iter().flat_map(|r| (0..l.patterns).map(|p| &r.points[l.chi(p)][..])).collect();
+    let (lo, hi) = value_range(chi);
+    let mut lines = Vec::new();
+    for r in runs {
+        for (p, pat) in info.patterns.iter().enumerate() {
+            let dash = if single { STYLES[p % STYLES.len()] } else { r.dash };
+            lines.push(curve(r, format!("pattern {}{}", pat.name, suffix(r)), PALETTE[p % PALETTE.len()], dash, l.chi(p)));
+        }
+    }
+    panels.push(Panel::new("mean \u{3c7}".to_string(), Scale::linear(lo.min(0.0), hi.max(1.0)), lines));
+    panels
+}
+
+/// The panels of one run's figure.
+fn run_panels(info: &RunInfo, points: &[Vec<(f64, f64)>], limits: Option<Limits<'_>>) -> Vec<Panel> {
+    let run = Overlay {
+        name: info.allocation.name(),
+        points,
+        dash: None,
+    };
+    panels_of(info, &[run], limits)
+}
+
+/// The compare figure: `runs` (e.g. fixed and QP on the same scenario) overlaid, outputs and
+/// references, error norm on a log axis, each run's efforts with the `limits` drawn, χ per
+/// pattern; the failure windows of the first run shaded. `title` names the figure.
+pub fn compare_figure(runs: &[(&str, &Trace)], limits: Limits<'_>, path: &std::path::Path) -> Result<String, RecordError> {
+    let nothing = || RecordError::NothingToPlot { path: path.to_path_buf() };
+    let (first_name, first) = runs.first().ok_or_else(nothing)?;
+    let (t0, mut t1, windows) = first.closed().ok_or_else(nothing)?;
+    let points: Vec<Vec<Vec<(f64, f64)>>> = runs.iter().map(|(_, t)| t.points()).collect();
+    for (name, t) in runs {
+        let (_, end, _) = t.closed().ok_or_else(nothing)?;
+        t1 = t1.max(end);
+        if Layout::of(&t.info) != Layout::of(&first.info) {
+            return Err(RecordError::Run {
+                path: path.to_path_buf(),
+                problem: RunProblem::Mismatch(format!("{name} and {first_name} do not have the same outputs, actuators and patterns")),
+            });
+        }
+    }
+    let dashes = [None, Some("7 4"), Some("2 3"), Some("9 3 2 3")];
+    let overlays: Vec<Overlay<'_>> = runs
+        .iter()
+        .zip(&points)
+        .enumerate()
+        .map(|(k, ((name, _), p))| Overlay {
+            name,
+            points: p,
+            dash: dashes[k % dashes.len()],
+        })
+        .collect();
+    let info = &first.info;
+    let styles: Vec<String> = overlays
+        .iter()
+        .map(|o| format!("{} {}", o.name, if o.dash.is_none() { "solid" } else { "dashed" }))
+        .collect();
+    let names: Vec<&str> = runs.iter().map(|(n, _)| *n).collect();
+    let chart = Chart {
+        title: format!("{} \u{2014} {} allocation", info.scenario, names.join(" vs ")),
+        subtitle: format!(
+            "{} \u{b7} {} controller \u{b7} T_s = {} s \u{b7} {} \u{b7} shaded: actuator failures",
+            info.system,
+            info.family,
+            info.sample_period,
+            styles.join(", ")
+        ),
+        x: Axis::time(t0, t1),
+        shaded: shading(&windows),
+        panels: panels_of(info, &overlays, Some(limits)),
+    };
+    chart.render().map_err(|(series, t, value)| RecordError::Plot {
+        path: path.to_path_buf(),
+        series,
+        t,
+        value,
+    })
+}
+
+impl Chart {
+    /// The document, or the series, x and value of a point that cannot be drawn.
+    pub(crate) fn render(&self) -> Result<String, (String, f64, f64)> {
+        let axis = &self.x;
+        let mut tops = Vec::with_capacity(self.panels.len());
+        let mut y = TOP;
+        for p in &self.panels {
+            tops.push(y);
+            y += p.height() + GAP;
+        }
+        let height = y - GAP + BOTTOM;
 
         let mut o = String::with_capacity(64 * 1024);
         let _ = writeln!(o, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
@@ -658,61 +938,47 @@ impl Figure<'_> {
              height=\"{height}\" viewBox=\"0 0 {WIDTH} {height}\" font-family=\"sans-serif\" \
              font-size=\"11\">"
         );
-        let info = self.info;
-        let _ = writeln!(
-            o,
-            "<title>{} \u{2014} {} allocation</title>",
-            esc(&info.scenario),
-            esc(info.allocation.name())
-        );
+        let _ = writeln!(o, "<title>{}</title>", esc(&self.title));
         let _ = writeln!(o, "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"white\"/>");
         let _ = writeln!(
             o,
             "<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-size=\"16\" \
-             font-weight=\"bold\">{} \u{2014} {} allocation</text>",
+             font-weight=\"bold\">{}</text>",
             WIDTH / 2.0,
-            esc(&info.scenario),
-            esc(info.allocation.name())
+            esc(&self.title)
         );
         let _ = writeln!(
             o,
-            "<text x=\"{}\" y=\"42\" text-anchor=\"middle\" fill=\"#555555\">{} \u{b7} {} \
-             controller \u{b7} T_s = {} s, plotted every {} step{} (at most {} points per \
-             curve) \u{b7} shaded: actuator failures</text>",
+            "<text x=\"{}\" y=\"42\" text-anchor=\"middle\" fill=\"#555555\">{}</text>",
             WIDTH / 2.0,
-            esc(&info.system),
-            esc(&info.family),
-            info.sample_period,
-            self.every,
-            if self.every == 1 { "" } else { "s" },
-            MAX_POINTS
+            esc(&self.subtitle)
         );
-        // failure labels, above the first panel
-        for w in self.windows {
-            let names: Vec<String> = w.actuators.iter().map(|j| format!("u{}", j + 1)).collect();
+        // shade labels, above the first panel
+        for w in &self.shaded {
             o.push_str("<text class=\"failure-label\" x=\"");
-            coord(&mut o, axis.x(w.start) + 2.0, 2);
+            coord(&mut o, axis.x(w.from) + 2.0, 2);
             let _ = writeln!(
                 o,
-                "\" y=\"{}\" font-size=\"11\" fill=\"{FAILURE_TEXT}\">{} failed</text>",
+                "\" y=\"{}\" font-size=\"11\" fill=\"{FAILURE_TEXT}\">{}</text>",
                 TOP - 6.0,
-                esc(&names.join(", "))
+                esc(&w.label)
             );
         }
 
-        for (k, panel) in panels.iter().enumerate() {
-            let top = panel_top(k);
-            let bottom = top + PANEL_H;
-            let y_of = |v: f64| top + (1.0 - panel.scale.frac(v)) * PANEL_H;
+        for (k, panel) in self.panels.iter().enumerate() {
+            let top = tops[k];
+            let ph = panel.height();
+            let bottom = top + ph;
+            let y_of = |v: f64| top + (1.0 - panel.scale.frac(v)) * ph;
             let _ = writeln!(o, "<g class=\"panel\">");
-            // failure shading, behind everything
-            for w in self.windows {
-                let (x0, x1) = (axis.x(w.start), axis.x(w.end));
+            // shading, behind everything
+            for w in &self.shaded {
+                let (x0, x1) = (axis.x(w.from), axis.x(w.to));
                 o.push_str("<rect class=\"failure\" x=\"");
                 coord(&mut o, x0, 2);
                 let _ = write!(o, "\" y=\"{top}\" width=\"");
                 coord(&mut o, x1 - x0, 2);
-                let _ = writeln!(o, "\" height=\"{PANEL_H}\" fill=\"{FAILURE_FILL}\"/>");
+                let _ = writeln!(o, "\" height=\"{ph}\" fill=\"{FAILURE_FILL}\"/>");
             }
             // grid
             let y_ticks = panel.scale.ticks();
@@ -720,9 +986,31 @@ impl Figure<'_> {
                 let y = y_of(*v);
                 line(&mut o, [LEFT, LEFT + PLOT_W], [y, y], GRID);
             }
-            for (t, _) in &t_ticks {
+            for (t, _) in &axis.ticks {
                 let x = axis.x(*t);
                 line(&mut o, [x, x], [top, bottom], GRID);
+            }
+            // reference lines
+            for r in &panel.rules {
+                let (x1, x2, y1, y2) = if r.vertical {
+                    let x = axis.x(r.at);
+                    (x, x, top, bottom)
+                } else {
+                    let y = y_of(r.at);
+                    (LEFT, LEFT + PLOT_W, y, y)
+                };
+                if !(x1.is_finite() && y1.is_finite()) {
+                    return Err((r.label.clone().unwrap_or_default(), r.at, r.at));
+                }
+                o.push_str("<line class=\"rule\" x1=\"");
+                coord(&mut o, x1, 2);
+                o.push_str("\" x2=\"");
+                coord(&mut o, x2, 2);
+                o.push_str("\" y1=\"");
+                coord(&mut o, y1, 2);
+                o.push_str("\" y2=\"");
+                coord(&mut o, y2, 2);
+                let _ = writeln!(o, "\" stroke=\"{}\" stroke-width=\"1.2\"{}/>", r.color, dash_attr(r.dash));
             }
             // curves
             for line in &panel.lines {
@@ -737,7 +1025,7 @@ impl Figure<'_> {
                 let mut previous = String::new();
                 let mut point = String::new();
                 let mut first = true;
-                for &(t, v) in &points[line.series] {
+                for &(t, v) in &line.points {
                     let (x, y) = (axis.x(t), y_of(v));
                     if !(x.is_finite() && y.is_finite()) {
                         return Err((line.label.clone(), t, v));
@@ -756,12 +1044,22 @@ impl Figure<'_> {
                     }
                 }
                 o.push_str("\"/>\n");
+                if let Some(filled) = &line.markers {
+                    for (&(t, v), &full) in line.points.iter().zip(filled) {
+                        o.push_str("<circle class=\"marker\" cx=\"");
+                        coord(&mut o, axis.x(t), 2);
+                        o.push_str("\" cy=\"");
+                        coord(&mut o, y_of(v), 2);
+                        let fill = if full { line.color } else { "white" };
+                        let _ = writeln!(o, "\" r=\"3.5\" fill=\"{fill}\" stroke=\"{}\" stroke-width=\"1.3\"/>", line.color);
+                    }
+                }
             }
             // frame, ticks and labels
             let _ = writeln!(
                 o,
                 "<rect class=\"frame\" x=\"{LEFT}\" y=\"{top}\" width=\"{PLOT_W}\" \
-                 height=\"{PANEL_H}\" fill=\"none\" stroke=\"{FRAME}\"/>"
+                 height=\"{ph}\" fill=\"none\" stroke=\"{FRAME}\"/>"
             );
             for (v, label) in &y_ticks {
                 let y = y_of(*v);
@@ -770,8 +1068,8 @@ impl Figure<'_> {
                 coord(&mut o, y + 4.0, 2);
                 let _ = writeln!(o, "\" text-anchor=\"end\">{label}</text>");
             }
-            let last_panel = k + 1 == panels.len();
-            for (t, label) in &t_ticks {
+            let last_panel = k + 1 == self.panels.len();
+            for (t, label) in &axis.ticks {
                 let x = axis.x(*t);
                 line(&mut o, [x, x], [bottom, bottom + 4.0], FRAME);
                 if last_panel {
@@ -784,32 +1082,38 @@ impl Figure<'_> {
                 o,
                 "<text transform=\"translate(22,{}) rotate(-90)\" text-anchor=\"middle\" \
                  font-size=\"12\">{}</text>",
-                top + PANEL_H / 2.0,
+                top + ph / 2.0,
                 esc(&panel.ylabel)
             );
             // legend, right of the frame
             let lx = LEFT + PLOT_W + 14.0;
-            for (r, line) in panel.lines.iter().enumerate() {
+            let entries = panel
+                .lines
+                .iter()
+                .map(|l| (&l.label, l.color, l.dash))
+                .chain(panel.rules.iter().filter_map(|r| r.label.as_ref().map(|label| (label, r.color, r.dash))));
+            for (r, (label, color, dash)) in entries.enumerate() {
                 let y = top + 12.0 + 16.0 * r as f64;
                 let _ = writeln!(
                     o,
                     "<line x1=\"{lx}\" x2=\"{}\" y1=\"{y}\" y2=\"{y}\" stroke=\"{}\" \
                      stroke-width=\"2\"{}/>\n<text x=\"{}\" y=\"{}\">{}</text>",
                     lx + 24.0,
-                    line.color,
-                    dash_attr(line.dash),
+                    color,
+                    dash_attr(dash),
                     lx + 30.0,
                     y + 4.0,
-                    esc(&line.label)
+                    esc(label)
                 );
             }
             let _ = writeln!(o, "</g>");
         }
         let _ = writeln!(
             o,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" font-size=\"12\">time (s)</text>",
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" font-size=\"12\">{}</text>",
             LEFT + PLOT_W / 2.0,
-            height - 12.0
+            height - 12.0,
+            esc(&axis.label)
         );
         o.push_str("</svg>\n");
         Ok(o)

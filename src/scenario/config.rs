@@ -38,6 +38,8 @@ pub struct ScenarioConfig {
     pub bank: BankConfig,
     pub limits: ActuatorLimits,
     pub allocation: AllocationConfig,
+    /// `[sweep]`, for `afc sweep` (see [`super::sweep`])
+    pub sweep: Option<super::sweep::SweepConfig>,
 }
 
 /// The `[allocation]` table, validated. `rules` has one entry per admissible pattern.
@@ -163,6 +165,7 @@ pub fn validate(f: &ScenarioFile, loc: &Locator) -> Result<ScenarioConfig, Scena
         bank,
         limits,
         allocation,
+        sweep: None,
     })
 }
 

@@ -245,6 +245,7 @@ impl Locator<'_> {
             let expected = match ty {
                 "ScalarOrList" => Some("expected a number, or a list of numbers (one per listed pattern)"),
                 "BoxSpec" => Some("expected an interval [lower, upper], or a list of intervals (one per basis function)"),
+                "RangeSpec" => Some("expected a number, or a range [low, high]"),
                 _ => None,
             };
             if let Some(expected) = expected {

@@ -14,6 +14,7 @@ pub mod builtin;
 pub mod config;
 pub mod locate;
 pub mod schema;
+pub mod sweep;
 
 pub use crate::control::AllocationMode;
 pub use afc_allocation::SolverChoice;
@@ -106,7 +107,9 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
         text,
     };
     let parsed: ScenarioFile = toml::from_str(text).map_err(|e| loc.toml_error(&e))?;
-    let config = config::validate(&parsed, &loc)?;
+    let mut config = config::validate(&parsed, &loc)?;
+    let raw: toml::Table = toml::from_str(text).map_err(|e| loc.toml_error(&e))?;
+    config.sweep = sweep::validate(&parsed, &raw, &loc, &config)?;
     Ok(Scenario {
         name: name.to_string(),
         path: file.to_string(),

@@ -31,6 +31,8 @@ pub struct ScenarioFile {
     pub simulation: SimulationSpec,
     #[serde(default)]
     pub output: OutputSpec,
+    /// the ranges `afc sweep` draws variants from (see [`super::sweep`])
+    pub sweep: Option<super::sweep::SweepSpec>,
 }
 
 /// `[system]`: the plant and its true parameters (defaults: the thesis's values).

@@ -1,0 +1,176 @@
+//! The `afc sweep` and `afc sweep-merge` commands (the binary parses, these run).
+
+use super::limit_sweep::{self, ScaleGrid};
+use super::shard::Shard;
+use super::{merge, summary, write_results, Campaign, CampaignError, Manifest, FORMAT_VERSION};
+use crate::control::AllocationMode;
+use crate::progress::Progress;
+use crate::scenario::{Scenario, SolverChoice};
+use std::path::PathBuf;
+
+/// Which allocations a campaign runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default)]
+pub enum Allocations {
+    Fixed,
+    Qp,
+    #[default]
+    Both,
+}
+
+impl Allocations {
+    pub fn modes(self) -> Vec<AllocationMode> {
+        match self {
+            Allocations::Fixed => vec![AllocationMode::Fixed],
+            Allocations::Qp => vec![AllocationMode::Qp],
+            Allocations::Both => vec![AllocationMode::Fixed, AllocationMode::Qp],
+        }
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SweepArgs {
+    /// scenario file with a [sweep] table, or the name of a built-in scenario
+    pub scenario: String,
+    /// number of variants to draw from the [sweep] ranges
+    #[arg(long)]
+    pub samples: Option<u64>,
+    /// seed of the draws (draw i uses its own generator from (seed, i))
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// allocations to run on every draw
+    #[arg(long, value_enum, default_value_t = Allocations::Both)]
+    pub allocation: Allocations,
+    /// worker threads [the machine's cores]
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// output folder [runs/<scenario>/sweep, or runs/<scenario>/limits with --limit-scale]
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// run only shard I of N (draws i with i mod N = I), into <out>/shard-I-of-N; unset, it is
+    /// read from SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT when those are set
+    #[arg(long)]
+    pub shard: Option<Shard>,
+    /// worst cases written per allocation to <out>/worst/
+    #[arg(long, default_value_t = 3)]
+    pub worst: usize,
+    /// `clarabel`: every QP solve through Clarabel
+    #[arg(long, value_enum)]
+    pub solver: Option<SolverChoice>,
+    /// instead of draws: run fixed and QP with every actuator limit scaled by each of STEPS
+    /// values from FROM to TO, e.g. 0.2:1.4:13
+    #[arg(long, value_name = "FROM:TO:STEPS")]
+    pub limit_scale: Option<ScaleGrid>,
+    /// print summary.json on stdout (the table goes to stderr)
+    #[arg(long)]
+    pub json: bool,
+    /// no progress bar
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct MergeArgs {
+    /// shard folders written by `afc sweep --shard` (or a Slurm array)
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// folder of the merged campaign
+    #[arg(long)]
+    pub out: PathBuf,
+    /// print summary.json on stdout (the table goes to stderr)
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn jobs(j: Option<usize>) -> Result<usize, CampaignError> {
+    match j {
+        Some(0) => Err(CampaignError::Input("--jobs: expected at least 1".into())),
+        Some(j) => Ok(j),
+        None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+    }
+}
+
+fn print<T: serde::Serialize>(json: bool, table: &str, value: &T) {
+    if json {
+        eprint!("{table}");
+        println!("{}", serde_json::to_string_pretty(value).expect("summary serializes"));
+    } else {
+        print!("{table}");
+    }
+}
+
+/// `afc sweep`.
+pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
+    let jobs = jobs(a.jobs)?;
+    let progress = Progress::new(a.quiet);
+    if let Some(grid) = a.limit_scale {
+        if a.samples.is_some() || a.shard.is_some() {
+            return Err(CampaignError::Input(
+                "--limit-scale runs a grid of limit scales, not draws: drop --samples and --shard".into(),
+            ));
+        }
+        let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("limits"));
+        let result = limit_sweep::run(&sc, &grid, a.solver, jobs, &progress)?;
+        limit_sweep::write(&sc, &result, &out)?;
+        let mut table = limit_sweep::table(&result);
+        table.push_str(&format!("\nwritten: {}\n", ["limits.csv", "limits.json", "limits.svg"].map(|f| out.join(f).display().to_string()).join(", ")));
+        print(a.json, &table, &result);
+        return Ok(());
+    }
+    let Some(samples) = a.samples else {
+        return Err(CampaignError::Input(
+            "expected --samples N (variants to draw from [sweep]) or --limit-scale FROM:TO:STEPS".into(),
+        ));
+    };
+    let shard = match a.shard {
+        Some(s) => Some(s),
+        None => Shard::from_slurm(|k| std::env::var(k).ok()).map_err(CampaignError::Input)?,
+    };
+    let base_out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("sweep"));
+    let out = match shard {
+        Some(s) => base_out.join(s.dir_name()),
+        None => base_out,
+    };
+    let manifest = Manifest {
+        afc_campaign: FORMAT_VERSION,
+        scenario: sc.name.clone(),
+        scenario_text: sc.text.clone(),
+        seed: a.seed,
+        samples,
+        allocations: a.allocation.modes(),
+        solver: a.solver,
+        worst: a.worst,
+        shard,
+    };
+    let campaign = Campaign::new(sc, manifest)?;
+    let total = (campaign.draws().len() * campaign.manifest.allocations.len()) as u64;
+    let bar = progress.runs(total, &campaign.manifest.scenario);
+    let started = std::time::Instant::now();
+    let rows = campaign.run(jobs, &|| {
+        if let Some(b) = &bar {
+            b.inc(1);
+        }
+    })?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let s = write_results(&campaign, &rows, &out)?;
+    let mut table = summary::table(&s);
+    table.push_str(&format!(
+        "\n{} runs on {jobs} thread{} in {wall:.1} s; written: {}/{{campaign.json, runs.csv, runs.json, summary.json, worst/}}\n",
+        rows.len(),
+        if jobs == 1 { "" } else { "s" },
+        out.display()
+    ));
+    print(a.json, &table, &s);
+    Ok(())
+}
+
+/// `afc sweep-merge`.
+pub fn sweep_merge(a: MergeArgs) -> Result<(), CampaignError> {
+    let s = merge::merge(&a.dirs, &a.out)?;
+    let mut table = summary::table(&s);
+    table.push_str(&format!("\nmerged {} shard folders into {}\n", a.dirs.len(), a.out.display()));
+    print(a.json, &table, &s);
+    Ok(())
+}
