@@ -3,6 +3,7 @@
 mod common;
 
 mod bank;
+mod campaign;
 mod cli;
 mod models;
 mod models_ch5;

@@ -265,8 +265,8 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
     };
     let mut panels = Vec::new();
     for (what, get) in [
-        ("tracking RMS", (|p: &Point| p.rms) as fn(&Point) -> Option<f64>),
-        ("tracking peak", |p: &Point| p.peak),
+        ("RMS error", (|p: &Point| p.rms) as fn(&Point) -> Option<f64>),
+        ("peak error", |p: &Point| p.peak),
     ] {
         let mut vlo = f64::INFINITY;
         let mut vhi = f64::NEG_INFINITY;
@@ -293,8 +293,8 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
                 color,
                 dash: Some("3 3"),
                 label: Some(match b.settles_down_to {
-                    Some(s) => format!("{} settles down to \u{d7}{s:.3}", b.allocation.name()),
-                    None => format!("{} does not settle at \u{d7}{hi}", b.allocation.name()),
+                    Some(s) => format!("{} settles \u{2265} \u{d7}{s:.3}", b.allocation.name()),
+                    None => format!("{} never settles", b.allocation.name()),
                 }),
             });
         }
@@ -302,7 +302,7 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
             (vlo, vhi) = (1e-3, 1.0);
         }
         let mut panel = Panel::new(
-            with_unit(&format!("{what} \u{2016}y \u{2212} y_r\u{2016}\u{2082}"), norm_unit),
+            with_unit(what, norm_unit),
             Scale::log(vlo, vhi),
             lines,
         );
@@ -311,8 +311,8 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
     }
     let chart = Chart {
         title: format!("{} \u{2014} limit sweep: where each allocation breaks down", r.scenario),
-        subtitle: "filled marker: every segment settles \u{b7} hollow: a segment does not settle \u{b7} \
-                   dotted line: the smallest scale from which on every run settles"
+        subtitle: "error = \u{2016}y \u{2212} y_r\u{2016}\u{2082} \u{b7} filled marker: every segment settles \u{b7} hollow: a segment \
+                   does not \u{b7} dotted line: the smallest scale from which on every run settles"
             .to_string(),
         x,
         shaded: Vec::<Shade>::new(),

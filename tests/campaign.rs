@@ -1,0 +1,467 @@
+//! `afc sweep`, `afc sweep-merge`, `afc plot` and `compare.svg`, run as separate processes on
+//! short scenarios: determinism across `--jobs`, shards merged equal to the unsharded run,
+//! worst cases that rerun to the same numbers, the documented CSV columns, located errors in
+//! `[sweep]`, the limit sweep's breakdown, the compare figure, the figure redrawn from a log,
+//! and the Foxglove layout against a real log.
+
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const LIMITED: &str = include_str!("../scenarios/ch6_lock_in_place_limited.toml");
+const MANIFEST_DIR: &str = env!("CARGO_MANIFEST_DIR");
+
+/// `ch6_lock_in_place_limited` cut to `duration` s, its failures moved inside, and `extra`
+/// appended.
+fn short(duration: f64, extra: &str) -> String {
+    let mut s = LIMITED.to_string();
+    for (from, to) in [
+        ("duration = 200.0", format!("duration = {duration}")),
+        ("start = 50.0\nend = 100.0", "start = 1.0\nend = 2.0".into()),
+        ("start = 150.0", "start = 2.5".into()),
+    ] {
+        assert!(s.contains(from), "{from}");
+        s = s.replacen(from, &to, 1);
+    }
+    s.push_str(extra);
+    s
+}
+
+const SWEEP: &str = r#"
+[sweep]
+events = [1, 2]
+start = [0.5, 1.5]
+length = [0.5, 1.0]
+gap = [0.2, 0.5]
+permanent_last = 0.5
+value = [-40.0, 40.0]
+limit_scale = [0.9, 1.3]
+
+[sweep.parameters]
+m_p = [8.0, 12.0]
+"#;
+
+struct Dir(tempfile::TempDir);
+
+impl Dir {
+    fn new() -> Self {
+        Dir(tempfile::Builder::new().prefix("afc-campaign-").tempdir().unwrap())
+    }
+    fn join(&self, p: &str) -> PathBuf {
+        self.0.path().join(p)
+    }
+    fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+}
+
+fn afc(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_afc"));
+    c.args(args).current_dir(MANIFEST_DIR);
+    for k in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN"] {
+        c.env_remove(k);
+    }
+    c.envs(env.iter().copied());
+    c.output().expect("afc runs")
+}
+
+fn ok(out: Output) -> Output {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// Every file under `dir`, relative path → bytes.
+fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let rel = path.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                out.insert(rel, std::fs::read(&path).unwrap());
+            }
+        }
+    }
+    out
+}
+
+fn assert_same_tree(a: &Path, b: &Path) {
+    let (ta, tb) = (tree(a), tree(b));
+    assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>(), "{} vs {}", a.display(), b.display());
+    for (k, v) in &ta {
+        assert!(v == &tb[k], "{k} differs between {} and {}", a.display(), b.display());
+    }
+}
+
+/// runs.csv as a header and rows of fields (no field of these campaigns holds a comma).
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    (header, rows)
+}
+
+#[test]
+fn same_seed_same_rows_whatever_jobs_and_merged_shards_equal_the_unsharded_run() {
+    let d = Dir::new();
+    let sc = d.write("camp.toml", &short(3.0, SWEEP));
+    let run = |out: &str, extra: &[&str], env: &[(&str, &str)]| {
+        let o = d.join(out);
+        let mut args = vec!["sweep", p(&sc), "--samples", "6", "--seed", "42", "--out", p(&o), "--quiet"];
+        args.extend_from_slice(extra);
+        ok(afc(&args, env));
+        o
+    };
+    let one = run("one", &["--jobs", "1"], &[]);
+    let two = run("two", &["--jobs", "2"], &[]);
+    assert_same_tree(&one, &two);
+    for f in ["campaign.json", "runs.csv", "runs.json", "summary.json"] {
+        assert!(one.join(f).is_file(), "{f}");
+    }
+    // another seed draws other variants
+    let other = run("other", &["--jobs", "2", "--seed", "43"], &[]);
+    assert_ne!(std::fs::read(one.join("runs.csv")).unwrap(), std::fs::read(other.join("runs.csv")).unwrap());
+
+    // shard 0 from the option, shard 1 from the Slurm array variables
+    let shards = d.join("shards");
+    run("shards", &["--shard", "0/2"], &[]);
+    run("shards", &[], &[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "2")]);
+    let (_, rows0) = read_csv(&shards.join("shard-0-of-2/runs.csv"));
+    let (_, rows1) = read_csv(&shards.join("shard-1-of-2/runs.csv"));
+    assert_eq!(rows0.len() + rows1.len(), 12);
+    assert!(rows0.iter().all(|r| r[0].parse::<u64>().unwrap() % 2 == 0));
+    let merged = d.join("merged");
+    ok(afc(
+        &["sweep-merge", p(&shards.join("shard-0-of-2")), p(&shards.join("shard-1-of-2")), "--out", p(&merged)],
+        &[],
+    ));
+    assert_same_tree(&one, &merged);
+
+    // a missing shard, or shards of another campaign, are refused and write nothing
+    let bad = d.join("bad");
+    let o = afc(&["sweep-merge", p(&shards.join("shard-0-of-2")), "--out", p(&bad)], &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing shard(s) 1 of 2"));
+    run("othershard", &["--shard", "1/2", "--seed", "43"], &[]);
+    let o = afc(
+        &["sweep-merge", p(&shards.join("shard-0-of-2")), p(&d.join("othershard/shard-1-of-2")), "--out", p(&bad)],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("different campaigns"));
+    assert!(!bad.exists());
+}
+
+/// The columns docs/campaigns.md lists for runs.csv, in order (the first column of its
+/// table; `e<k>_*` stands for the five columns of every event slot).
+fn documented_columns(events: usize, params: &[&str]) -> Vec<String> {
+    let doc = std::fs::read_to_string(Path::new(MANIFEST_DIR).join("docs/campaigns.md")).unwrap();
+    let start = doc.find("<!-- runs.csv columns -->").expect("the columns table is marked in docs/campaigns.md");
+    let mut cols = Vec::new();
+    for line in doc[start..].lines().skip(1) {
+        let Some(cell) = line.strip_prefix("| `") else {
+            if cols.is_empty() {
+                continue;
+            }
+            break;
+        };
+        let name = cell.split('`').next().unwrap();
+        match name {
+            "param_<key>" => cols.extend(params.iter().map(|k| format!("param_{k}"))),
+            n if n.starts_with("e<k>_") => cols.push(n.to_string()),
+            n => cols.push(n.to_string()),
+        }
+    }
+    // expand the event block
+    let first = cols.iter().position(|c| c.starts_with("e<k>_")).expect("event columns");
+    let block: Vec<String> = cols.iter().filter(|c| c.starts_with("e<k>_")).cloned().collect();
+    let mut out: Vec<String> = cols[..first].to_vec();
+    for k in 1..=events {
+        out.extend(block.iter().map(|c| c.replace("<k>", &k.to_string())));
+    }
+    out.extend(cols[first + block.len()..].iter().cloned());
+    out
+}
+
+#[test]
+fn runs_csv_has_the_documented_columns_and_the_drawn_values_stay_in_their_ranges() {
+    let d = Dir::new();
+    let sc = d.write("camp.toml", &short(3.0, SWEEP));
+    let out = d.join("out");
+    let o = ok(afc(&["sweep", p(&sc), "--samples", "5", "--seed", "3", "--out", p(&out), "--json"], &[]));
+    // no progress bar when stderr is not a terminal
+    assert!(!String::from_utf8_lossy(&o.stderr).contains('\r'));
+    let summary: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary, serde_json::from_slice::<Value>(&std::fs::read(out.join("summary.json")).unwrap()).unwrap());
+    let (header, rows) = read_csv(&out.join("runs.csv"));
+    assert_eq!(header, documented_columns(2, &["m_p"]));
+    assert_eq!(rows.len(), 10);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r.len(), header.len());
+        assert_eq!(r[col("draw")], (k / 2).to_string(), "sorted by draw");
+        assert_eq!(r[col("allocation")], ["fixed", "qp"][k % 2]);
+        let f = |c: &str| r[col(c)].parse::<f64>().unwrap();
+        assert!((0.9..=1.3).contains(&f("limit_scale")));
+        assert!((8.0..=12.0).contains(&f("param_m_p")));
+        assert!((0.5..=1.5).contains(&f("e1_start")));
+        let units: usize = r[col("e1_units")].parse().unwrap();
+        assert!(units == 1 || units == 2, "the bank's patterns fail u1 or u2");
+        assert!((-40.0..=40.0).contains(&f("e1_values")));
+        let events: usize = r[col("events")].parse().unwrap();
+        assert!((1..=2).contains(&events));
+        if events == 2 {
+            let gap = f("e2_start") - f("e1_end");
+            assert!((0.2..=0.5 + 1e-12).contains(&gap), "{gap}");
+        }
+        assert!(f("rms") > 0.0 && f("peak") >= f("rms"));
+        // the row's settled flag is consistent with its segment counts
+        assert_eq!(r[col("settled")] == "true", r[col("segments")] == r[col("segments_settled")]);
+    }
+    // summary: runs per allocation and shares consistent with the rows
+    for a in summary["allocations"].as_array().unwrap() {
+        let name = a["allocation"].as_str().unwrap();
+        let settled = rows.iter().filter(|r| r[col("allocation")] == name && r[col("settled")] == "true").count();
+        assert_eq!(a["runs"], 5);
+        assert_eq!(a["settled"].as_u64().unwrap() as usize, settled);
+    }
+    assert_eq!(summary["fixed_vs_qp"]["draws"], 5);
+}
+
+#[test]
+fn each_worst_case_reruns_to_the_same_numbers() {
+    let d = Dir::new();
+    let sc = d.write("camp.toml", &short(3.0, SWEEP));
+    let out = d.join("out");
+    ok(afc(&["sweep", p(&sc), "--samples", "4", "--seed", "9", "--worst", "2", "--out", p(&out), "--quiet"], &[]));
+    let summary: Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let worst = summary["worst"].as_array().unwrap();
+    assert_eq!(worst.len(), 4, "2 per allocation");
+    let runs: Vec<Value> = serde_json::from_slice(&std::fs::read(out.join("runs.json")).unwrap()).unwrap();
+    for w in worst {
+        let file = out.join(w["file"].as_str().unwrap());
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(!text.contains("[sweep]"), "a plain scenario");
+        let rerun = ok(afc(&["run", p(&file), "--json", "--out", p(&d.join("rerun")), "--quiet"], &[]));
+        let s: Value = serde_json::from_slice(&rerun.stdout).unwrap();
+        assert_eq!(s["allocation"], w["allocation"], "the file runs its allocation without --allocation");
+        let row = runs
+            .iter()
+            .find(|r| r["draw"] == w["draw"] && r["allocation"] == w["allocation"])
+            .unwrap();
+        for (k, rk) in [("rms", "rms"), ("peak", "peak"), ("final", "final")] {
+            assert_eq!(s["tracking"][k].as_f64(), row[rk].as_f64(), "{}: {k}", file.display());
+        }
+        assert_eq!(s["saturation_fraction"], row["saturation_fraction"]);
+        assert_eq!(s["segments"].as_array().unwrap().len() as u64, row["segments"].as_u64().unwrap());
+    }
+}
+
+#[test]
+fn a_bad_sweep_table_is_located_and_writes_nothing() {
+    let d = Dir::new();
+    let out = d.join("out");
+    let cases: [(&str, &str, &[&str]); 6] = [
+        ("[sweep]\nvalue = [-1.0, 1.0]\nbogus = 1\n", "bogus = 1", &["sweep.bogus", "unknown field"]),
+        ("[sweep]\nvalue = [1.0, -1.0]\n", "value = [1.0, -1.0]", &["sweep.value", "low <= high"]),
+        ("[sweep]\nvalue = [1.0, 2.0, 3.0]\n", "value = [1.0, 2.0, 3.0]", &["sweep.value", "2 numbers"]),
+        ("[sweep]\nvalue = [0.0, 1.0]\nstart = [1.0, 9.0]\n", "start = [1.0, 9.0]", &["sweep.start", "duration"]),
+        ("[sweep]\nvalue = [0.0, 1.0]\n[sweep.parameters]\nmass = [1.0, 2.0]\n", "mass = [1.0, 2.0]", &["sweep.parameters.mass", "no parameter `mass`"]),
+        ("[sweep]\nvalue = \"x\"\n", "value = \"x\"", &["sweep.value", "a range [low, high]"]),
+    ];
+    for (extra, marker, needles) in cases {
+        let text = short(3.0, &format!("\n{extra}"));
+        let sc = d.write("bad.toml", &text);
+        let o = afc(&["sweep", p(&sc), "--samples", "2", "--out", p(&out)], &[]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra}: {err}");
+        let line = text[..text.find(marker).unwrap()].matches('\n').count() + 1;
+        assert!(err.contains(&format!("bad.toml:{line}:")), "{extra}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{extra}: `{n}` in {err}");
+        }
+        assert!(!err.contains("panicked"));
+        assert!(!out.exists(), "nothing written");
+        // `afc run` validates [sweep] too
+        let o = afc(&["run", p(&sc), "--out", p(&out)], &[]);
+        assert_eq!(o.status.code(), Some(2));
+    }
+    // no [sweep] table, no --samples, both --samples and --limit-scale
+    let plain = d.write("plain.toml", &short(3.0, ""));
+    for args in [
+        vec!["sweep", p(&plain), "--samples", "2"],
+        vec!["sweep", p(&plain)],
+        vec!["sweep", p(&plain), "--samples", "2", "--limit-scale", "0.5:1:2"],
+        vec!["sweep", p(&plain), "--limit-scale", "1:0.5:2"],
+    ] {
+        let mut args = args.clone();
+        args.extend(["--out", p(&out)]);
+        let o = afc(&args, &[]);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(!out.exists());
+    }
+}
+
+#[test]
+fn a_limit_sweep_finds_where_each_allocation_breaks_down() {
+    let d = Dir::new();
+    // no failure: the error settles from the initial offset when the limits can hold the
+    // platform up, and cannot when they are halved
+    let full = short(12.0, "");
+    let text = format!("{}{}", &full[..full.find("[[failure]]").unwrap()], &full[full.find("[simulation]").unwrap()..]);
+    let sc = d.write("lim.toml", &text);
+    let out = d.join("lim");
+    let o = ok(afc(&["sweep", p(&sc), "--limit-scale", "0.5:1.5:3", "--out", p(&out), "--json"], &[]));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let points = r["points"].as_array().unwrap();
+    assert_eq!(points.len(), 6);
+    for b in r["breakdown"].as_array().unwrap() {
+        let a = &b["allocation"];
+        let mut pts: Vec<(f64, bool)> = points
+            .iter()
+            .filter(|p| &p["allocation"] == a)
+            .map(|p| (p["scale"].as_f64().unwrap(), p["settled"].as_bool().unwrap()))
+            .collect();
+        pts.sort_by(|x, y| x.0.total_cmp(&y.0));
+        assert_eq!(pts.iter().map(|p| p.0).collect::<Vec<_>>(), [0.5, 1.0, 1.5]);
+        assert!(!pts[0].1, "{a}: half the limits cannot hold the platform up");
+        assert!(pts[2].1, "{a}: 1.5 × the limits settle");
+        // the reported breakdown is the smallest scale from which on every run settles
+        let mut expect = None;
+        for &(s, settled) in pts.iter().rev() {
+            if !settled {
+                break;
+            }
+            expect = Some(s);
+        }
+        assert_eq!(b["settles_down_to"].as_f64(), expect, "{a}");
+    }
+    let csv = std::fs::read_to_string(out.join("limits.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 7);
+    let svg = std::fs::read_to_string(out.join("limits.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let series: Vec<&str> = doc.descendants().filter_map(|n| n.attribute("data-series")).collect();
+    assert_eq!(series, ["fixed", "qp", "fixed", "qp"], "RMS and peak panels");
+    assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("marker")).count(), 12);
+    assert!(svg.contains("actuator limit scale"));
+    assert!(svg.contains("RMS error (m)"));
+}
+
+/// The texts of an SVG document.
+fn texts(doc: &roxmltree::Document<'_>) -> Vec<String> {
+    doc.descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.descendants().filter_map(|t| t.text()).collect())
+        .collect()
+}
+
+#[test]
+fn compare_overlays_fixed_and_qp_and_plot_redraws_a_run_from_its_log() {
+    let d = Dir::new();
+    let sc = d.write("cmp.toml", &short(4.0, ""));
+    let out = d.join("cmp");
+    ok(afc(&["compare", p(&sc), "--out", p(&out), "--quiet"], &[]));
+    let svg = std::fs::read_to_string(out.join("compare.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let series: Vec<&str> = doc.descendants().filter_map(|n| n.attribute("data-series")).collect();
+    for s in ["x_o1 fixed", "x_o1 qp", "x_o1 reference", "error norm fixed", "error norm qp", "pattern u2 qp"] {
+        assert!(series.contains(&s), "{s} in {series:?}");
+    }
+    // u1..u3 once per allocation's effort panel
+    assert_eq!(series.iter().filter(|s| **s == "u1").count(), 2);
+    let t = texts(&doc);
+    for label in ["x_o1 (m)", "effort, fixed (N)", "effort, qp (N)", "time (s)", "limits \u{2212}150, 150", "u1 failed", "u2 failed"] {
+        assert!(t.iter().any(|x| x == label), "`{label}` in {t:?}");
+    }
+    assert!(t.iter().any(|x| x.starts_with("cmp \u{2014} fixed vs qp allocation")));
+    // the limits are drawn on both effort panels, the failures shaded on every panel
+    assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("rule")).count(), 4);
+    let frames = doc.descendants().filter(|n| n.attribute("class") == Some("frame")).count();
+    assert_eq!(frames, 2 + 1 + 2 + 1);
+    assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("failure")).count(), 2 * frames);
+
+    // the run's figure redrawn from its log is the figure written during the run (the
+    // failures start and end on recorded steps)
+    for mode in ["fixed", "qp"] {
+        let redrawn = d.join(&format!("{mode}-again.svg"));
+        ok(afc(&["plot", p(&out.join(format!("{mode}.mcap"))), "--out", p(&redrawn)], &[]));
+        assert_eq!(
+            std::fs::read_to_string(&redrawn).unwrap(),
+            std::fs::read_to_string(out.join(format!("{mode}.svg"))).unwrap(),
+            "{mode}"
+        );
+    }
+    let o = afc(&["plot", p(&sc)], &[]);
+    assert_eq!(o.status.code(), Some(2), "a scenario is not a log");
+}
+
+/// Every `/topic.field…` path of a Foxglove layout, e.g. `/tracking.output[0]`.
+fn layout_paths(v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::String(s) if s.starts_with('/') && !s.contains(' ') => out.push(s.clone()),
+        Value::Array(a) => a.iter().for_each(|x| layout_paths(x, out)),
+        Value::Object(o) => o.values().for_each(|x| layout_paths(x, out)),
+        _ => {}
+    }
+}
+
+/// Follows `.field` and `[i]` steps of a message path into a JSON message.
+fn follow<'a>(mut v: &'a Value, path: &str) -> Option<&'a Value> {
+    for part in path.split('.').filter(|s| !s.is_empty()) {
+        let (key, rest) = part.split_once('[').map_or((part, ""), |(k, r)| (k, r));
+        if !key.is_empty() {
+            v = v.get(key)?;
+        }
+        for idx in rest.split('[').filter(|s| !s.is_empty()) {
+            v = v.get(idx.trim_end_matches(']').parse::<usize>().ok()?)?;
+        }
+    }
+    Some(v)
+}
+
+#[test]
+fn the_foxglove_layout_names_topics_and_fields_that_a_log_has() {
+    let layout: Value = serde_json::from_str(&std::fs::read_to_string(Path::new(MANIFEST_DIR).join("docs/foxglove-layout.json")).unwrap()).unwrap();
+    let mut paths = Vec::new();
+    layout_paths(&layout, &mut paths);
+    assert!(paths.len() >= 8, "{paths:?}");
+    let d = Dir::new();
+    let sc = d.write("fox.toml", &short(3.0, ""));
+    let out = d.join("fox");
+    ok(afc(&["run", p(&sc), "--allocation", "qp", "--out", p(&out), "--quiet"], &[]));
+    let bytes = std::fs::read(out.join("qp.mcap")).unwrap();
+    // the first message of every topic
+    let mut first: BTreeMap<String, Value> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        first
+            .entry(m.channel.topic.clone())
+            .or_insert_with(|| serde_json::from_slice(&m.data).unwrap());
+    }
+    for path in &paths {
+        let (topic, field) = path[1..].split_once('.').map_or((path.clone(), ""), |(t, f)| (format!("/{t}"), f));
+        let msg = first.get(&topic).unwrap_or_else(|| panic!("{path}: no topic {topic} in the log"));
+        if field.is_empty() {
+            continue; // a panel showing the whole topic
+        }
+        let v = follow(msg, field).unwrap_or_else(|| panic!("{path}: no field `{field}` in {topic}: {msg}"));
+        assert!(v.is_number() || v.is_boolean(), "{path}: not a number to plot: {v}");
+    }
+}
