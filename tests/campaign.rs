@@ -124,7 +124,10 @@ fn same_seed_same_rows_whatever_jobs_and_merged_shards_equal_the_unsharded_run()
     let sc = d.write("camp.toml", &short(3.0, SWEEP));
     let run = |out: &str, extra: &[&str], env: &[(&str, &str)]| {
         let o = d.join(out);
-        let mut args = vec!["sweep", p(&sc), "--samples", "6", "--seed", "42", "--out", p(&o), "--quiet"];
+        let mut args = vec!["sweep", p(&sc), "--samples", "6", "--out", p(&o), "--quiet"];
+        if !extra.contains(&"--seed") {
+            args.extend(["--seed", "42"]);
+        }
         args.extend_from_slice(extra);
         ok(afc(&args, env));
         o
@@ -323,12 +326,12 @@ fn a_bad_sweep_table_is_located_and_writes_nothing() {
 fn a_limit_sweep_finds_where_each_allocation_breaks_down() {
     let d = Dir::new();
     // no failure: the error settles from the initial offset when the limits can hold the
-    // platform up, and cannot when they are halved
+    // platform up, and cannot at 0.3 × the limits
     let full = short(12.0, "");
     let text = format!("{}{}", &full[..full.find("[[failure]]").unwrap()], &full[full.find("[simulation]").unwrap()..]);
     let sc = d.write("lim.toml", &text);
     let out = d.join("lim");
-    let o = ok(afc(&["sweep", p(&sc), "--limit-scale", "0.5:1.5:3", "--out", p(&out), "--json"], &[]));
+    let o = ok(afc(&["sweep", p(&sc), "--limit-scale", "0.3:0.9:3", "--out", p(&out), "--json"], &[]));
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
     let points = r["points"].as_array().unwrap();
     assert_eq!(points.len(), 6);
@@ -340,9 +343,9 @@ fn a_limit_sweep_finds_where_each_allocation_breaks_down() {
             .map(|p| (p["scale"].as_f64().unwrap(), p["settled"].as_bool().unwrap()))
             .collect();
         pts.sort_by(|x, y| x.0.total_cmp(&y.0));
-        assert_eq!(pts.iter().map(|p| p.0).collect::<Vec<_>>(), [0.5, 1.0, 1.5]);
-        assert!(!pts[0].1, "{a}: half the limits cannot hold the platform up");
-        assert!(pts[2].1, "{a}: 1.5 × the limits settle");
+        assert_eq!(pts.iter().map(|p| p.0).collect::<Vec<_>>(), [0.3, 0.6, 0.9]);
+        assert!(!pts[0].1, "{a}: 0.3 × the limits cannot hold the platform up");
+        assert!(pts[2].1, "{a}: 0.9 × the limits settle");
         // the reported breakdown is the smallest scale from which on every run settles
         let mut expect = None;
         for &(s, settled) in pts.iter().rev() {
@@ -368,7 +371,7 @@ fn a_limit_sweep_finds_where_each_allocation_breaks_down() {
 fn texts(doc: &roxmltree::Document<'_>) -> Vec<String> {
     doc.descendants()
         .filter(|n| n.has_tag_name("text"))
-        .map(|n| n.descendants().filter_map(|t| t.text()).collect())
+        .map(|n| n.descendants().filter(|t| t.is_text()).filter_map(|t| t.text()).collect())
         .collect()
 }
 

@@ -183,3 +183,78 @@ pub fn variant_text(base: &Scenario, drawn: &Drawn, mode: Option<AllocationMode>
     }
     format!("# {note}\n{doc}")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::sweep::Range;
+
+    fn config() -> SweepConfig {
+        SweepConfig {
+            events: (1, 3),
+            max_units: 2,
+            start: Range { lo: 10.0, hi: 20.0 },
+            length: Range { lo: 5.0, hi: 8.0 },
+            gap: Range { lo: 1.0, hi: 2.0 },
+            permanent_last: 0.5,
+            signals: vec![SweepSignal::Constant, SweepSignal::Complete],
+            value: Range { lo: -3.0, hi: 3.0 },
+            limit_scale: Range { lo: 0.5, hi: 1.5 },
+            parameters: vec![("m_p".into(), Range { lo: 8.0, hi: 12.0 })],
+            patterns: vec![vec![0], vec![1], vec![0, 2]],
+        }
+    }
+
+    #[test]
+    fn a_draw_depends_only_on_seed_and_index() {
+        let c = config();
+        let a: Vec<Drawn> = (0..50).map(|i| draw(&c, 100.0, 7, i)).collect();
+        // in another order: the same draws
+        for i in (0..50).rev() {
+            assert_eq!(draw(&c, 100.0, 7, i), a[i as usize]);
+        }
+        assert_ne!(a[0], a[1], "another index, another draw");
+        assert_ne!(draw(&c, 100.0, 8, 0), a[0], "another seed, another draw");
+    }
+
+    #[test]
+    fn draws_stay_in_their_ranges_and_events_follow_each_other() {
+        let c = config();
+        let mut counts = [0usize; 4];
+        let mut permanent = 0;
+        for i in 0..400 {
+            let d = draw(&c, 60.0, 1, i);
+            assert!((0.5..1.5).contains(&d.limit_scale));
+            assert!((8.0..12.0).contains(&d.parameters[0].1));
+            counts[d.events.len()] += 1;
+            let mut prev_end = None;
+            for (k, e) in d.events.iter().enumerate() {
+                assert!(e.start < 60.0, "no event starts after the run");
+                assert!(c.patterns.iter().any(|p| p.iter().map(|u| u + 1).collect::<Vec<_>>() == e.units));
+                if k == 0 {
+                    assert!((10.0..20.0).contains(&e.start));
+                }
+                if let Some(p) = prev_end {
+                    let gap: f64 = e.start - p;
+                    assert!((1.0..2.0 + 1e-9).contains(&gap), "{gap}");
+                }
+                match e.end {
+                    Some(end) => assert!((5.0..8.0 + 1e-9).contains(&(end - e.start))),
+                    None => {
+                        assert_eq!(k + 1, d.events.len(), "only the last event stays failed");
+                        permanent += 1;
+                    }
+                }
+                for (s, v) in e.signals.iter().zip(&e.values) {
+                    match s {
+                        SweepSignal::Constant => assert!((-3.0..3.0).contains(v)),
+                        SweepSignal::Complete => assert_eq!(*v, 0.0),
+                    }
+                }
+                prev_end = e.end;
+            }
+        }
+        assert!(counts[1] > 0 && counts[2] > 0 && counts[3] > 0, "{counts:?}");
+        assert!(permanent > 50 && permanent < 350, "{permanent}");
+    }
+}

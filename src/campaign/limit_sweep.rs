@@ -35,9 +35,13 @@ impl ScaleGrid {
         if self.steps == 1 {
             return vec![self.from];
         }
-        let d = (self.to - self.from) / (self.steps - 1) as f64;
+        // (a weighted mean of the ends: exact at both ends, and round values come out round)
+        let n = (self.steps - 1) as f64;
         (0..self.steps)
-            .map(|k| if k + 1 == self.steps { self.to } else { self.from + k as f64 * d })
+            .map(|k| {
+                let k = k as f64;
+                (self.from * (n - k) + self.to * k) / n
+            })
             .collect()
     }
 }
@@ -365,4 +369,56 @@ pub fn table(r: &LimitSweep) -> String {
         );
     }
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grids_parse_and_hit_their_ends() {
+        let g: ScaleGrid = "0.2:1.4:13".parse().unwrap();
+        let v = g.values();
+        assert_eq!(v.len(), 13);
+        assert_eq!((v[0], v[12]), (0.2, 1.4));
+        assert_eq!(v[8], 1.0);
+        assert!(v.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!("1:1:1".parse::<ScaleGrid>().unwrap().values(), [1.0]);
+        for bad in ["1:0.5:3", "0:1:3", "0.5:1", "0.5:1:1", "a:1:2", "0.5:1:0"] {
+            assert!(bad.parse::<ScaleGrid>().is_err(), "{bad}");
+        }
+    }
+
+    fn point(scale: f64, settled: bool) -> Point {
+        Point {
+            scale,
+            allocation: AllocationMode::Qp,
+            status: "ok".into(),
+            settled,
+            segments: 1,
+            segments_settled: settled as usize,
+            rms: Some(1.0),
+            peak: Some(1.0),
+            last: Some(1.0),
+            worst_tail_ratio: Some(0.0),
+            saturation_fraction: Some(0.0),
+            limit_fraction: Some(0.0),
+            error: None,
+        }
+    }
+
+    #[test]
+    fn the_breakdown_is_the_smallest_scale_from_which_on_every_run_settles() {
+        let pts: Vec<Point> = [(0.5, true), (0.6, false), (0.7, true), (0.8, true)]
+            .iter()
+            .map(|&(s, ok)| point(s, ok))
+            .collect();
+        let refs: Vec<&Point> = pts.iter().collect();
+        let b = breakdown(AllocationMode::Qp, &refs);
+        assert_eq!(b.settles_down_to, Some(0.7));
+        assert_eq!(b.smallest_settling_scale, Some(0.5));
+        assert!(!b.monotone);
+        let b = breakdown(AllocationMode::Qp, &refs[1..2]);
+        assert_eq!((b.settles_down_to, b.smallest_settling_scale, b.monotone), (None, None, true));
+    }
 }
