@@ -799,6 +799,7 @@ fn compare_json_has_both_allocations() {
     assert_eq!(
         entries(&out),
         vec![
+            "compare.svg".to_string(),
             "fixed.mcap".to_string(),
             "fixed.svg".to_string(),
             "qp.mcap".to_string(),

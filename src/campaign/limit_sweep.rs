@@ -38,9 +38,10 @@ impl ScaleGrid {
         // (a weighted mean of the ends: exact at both ends, and round values come out round)
         let n = (self.steps - 1) as f64;
         (0..self.steps)
-            .map(|k| {
-                let k = k as f64;
-                (self.from * (n - k) + self.to * k) / n
+            .map(|k| match k {
+                0 => self.from,
+                k if k + 1 == self.steps => self.to,
+                k => (self.from * (n - k as f64) + self.to * k as f64) / n,
             })
             .collect()
     }
