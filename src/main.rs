@@ -3,8 +3,8 @@
 //! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed.
 
 use afc::metrics::Summary;
-use afc::record::csv::CsvRecorder;
 use afc::progress::Progress;
+use afc::record::csv::CsvRecorder;
 use afc::record::mcap::McapRecorder;
 use afc::record::plot::read_trace;
 use afc::record::svg::compare_figure;

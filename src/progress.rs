@@ -98,7 +98,7 @@ impl Recorder for SimProgress {
     }
 
     fn step(&mut self, view: &StepView<'_>) -> Result<(), RecordError> {
-        if view.step % UPDATE_EVERY != 0 {
+        if !view.step.is_multiple_of(UPDATE_EVERY) {
             return Ok(());
         }
         let (Some(bar), Some(multi)) = (&self.bar, &self.multi) else {

@@ -103,7 +103,13 @@ fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 
 fn assert_same_tree(a: &Path, b: &Path) {
     let (ta, tb) = (tree(a), tree(b));
-    assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>(), "{} vs {}", a.display(), b.display());
+    assert_eq!(
+        ta.keys().collect::<Vec<_>>(),
+        tb.keys().collect::<Vec<_>>(),
+        "{} vs {}",
+        a.display(),
+        b.display()
+    );
     for (k, v) in &ta {
         assert!(v == &tb[k], "{k} differs between {} and {}", a.display(), b.display());
     }
@@ -140,7 +146,10 @@ fn same_seed_same_rows_whatever_jobs_and_merged_shards_equal_the_unsharded_run()
     }
     // another seed draws other variants
     let other = run("other", &["--jobs", "2", "--seed", "43"], &[]);
-    assert_ne!(std::fs::read(one.join("runs.csv")).unwrap(), std::fs::read(other.join("runs.csv")).unwrap());
+    assert_ne!(
+        std::fs::read(one.join("runs.csv")).unwrap(),
+        std::fs::read(other.join("runs.csv")).unwrap()
+    );
 
     // shard 0 from the option, shard 1 from the Slurm array variables
     let shards = d.join("shards");
@@ -152,7 +161,13 @@ fn same_seed_same_rows_whatever_jobs_and_merged_shards_equal_the_unsharded_run()
     assert!(rows0.iter().all(|r| r[0].parse::<u64>().unwrap() % 2 == 0));
     let merged = d.join("merged");
     ok(afc(
-        &["sweep-merge", p(&shards.join("shard-0-of-2")), p(&shards.join("shard-1-of-2")), "--out", p(&merged)],
+        &[
+            "sweep-merge",
+            p(&shards.join("shard-0-of-2")),
+            p(&shards.join("shard-1-of-2")),
+            "--out",
+            p(&merged),
+        ],
         &[],
     ));
     assert_same_tree(&one, &merged);
@@ -164,7 +179,13 @@ fn same_seed_same_rows_whatever_jobs_and_merged_shards_equal_the_unsharded_run()
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing shard(s) 1 of 2"));
     run("othershard", &["--shard", "1/2", "--seed", "43"], &[]);
     let o = afc(
-        &["sweep-merge", p(&shards.join("shard-0-of-2")), p(&d.join("othershard/shard-1-of-2")), "--out", p(&bad)],
+        &[
+            "sweep-merge",
+            p(&shards.join("shard-0-of-2")),
+            p(&d.join("othershard/shard-1-of-2")),
+            "--out",
+            p(&bad),
+        ],
         &[],
     );
     assert_eq!(o.status.code(), Some(2));
@@ -176,7 +197,9 @@ fn same_seed_same_rows_whatever_jobs_and_merged_shards_equal_the_unsharded_run()
 /// table; `e<k>_*` stands for the five columns of every event slot).
 fn documented_columns(events: usize, params: &[&str]) -> Vec<String> {
     let doc = std::fs::read_to_string(Path::new(MANIFEST_DIR).join("docs/campaigns.md")).unwrap();
-    let start = doc.find("<!-- runs.csv columns -->").expect("the columns table is marked in docs/campaigns.md");
+    let start = doc
+        .find("<!-- runs.csv columns -->")
+        .expect("the columns table is marked in docs/campaigns.md");
     let mut cols = Vec::new();
     for line in doc[start..].lines().skip(1) {
         let Some(cell) = line.strip_prefix("| `") else {
@@ -208,11 +231,17 @@ fn runs_csv_has_the_documented_columns_and_the_drawn_values_stay_in_their_ranges
     let d = Dir::new();
     let sc = d.write("camp.toml", &short(3.0, SWEEP));
     let out = d.join("out");
-    let o = ok(afc(&["sweep", p(&sc), "--samples", "5", "--seed", "3", "--out", p(&out), "--json"], &[]));
+    let o = ok(afc(
+        &["sweep", p(&sc), "--samples", "5", "--seed", "3", "--out", p(&out), "--json"],
+        &[],
+    ));
     // no progress bar when stderr is not a terminal
     assert!(!String::from_utf8_lossy(&o.stderr).contains('\r'));
     let summary: Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(summary, serde_json::from_slice::<Value>(&std::fs::read(out.join("summary.json")).unwrap()).unwrap());
+    assert_eq!(
+        summary,
+        serde_json::from_slice::<Value>(&std::fs::read(out.join("summary.json")).unwrap()).unwrap()
+    );
     let (header, rows) = read_csv(&out.join("runs.csv"));
     assert_eq!(header, documented_columns(2, &["m_p"]));
     assert_eq!(rows.len(), 10);
@@ -241,7 +270,10 @@ fn runs_csv_has_the_documented_columns_and_the_drawn_values_stay_in_their_ranges
     // summary: runs per allocation and shares consistent with the rows
     for a in summary["allocations"].as_array().unwrap() {
         let name = a["allocation"].as_str().unwrap();
-        let settled = rows.iter().filter(|r| r[col("allocation")] == name && r[col("settled")] == "true").count();
+        let settled = rows
+            .iter()
+            .filter(|r| r[col("allocation")] == name && r[col("settled")] == "true")
+            .count();
         assert_eq!(a["runs"], 5);
         assert_eq!(a["settled"].as_u64().unwrap() as usize, settled);
     }
@@ -253,7 +285,22 @@ fn each_worst_case_reruns_to_the_same_numbers() {
     let d = Dir::new();
     let sc = d.write("camp.toml", &short(3.0, SWEEP));
     let out = d.join("out");
-    ok(afc(&["sweep", p(&sc), "--samples", "4", "--seed", "9", "--worst", "2", "--out", p(&out), "--quiet"], &[]));
+    ok(afc(
+        &[
+            "sweep",
+            p(&sc),
+            "--samples",
+            "4",
+            "--seed",
+            "9",
+            "--worst",
+            "2",
+            "--out",
+            p(&out),
+            "--quiet",
+        ],
+        &[],
+    ));
     let summary: Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     let worst = summary["worst"].as_array().unwrap();
     assert_eq!(worst.len(), 4, "2 per allocation");
@@ -264,7 +311,10 @@ fn each_worst_case_reruns_to_the_same_numbers() {
         assert!(!text.contains("[sweep]"), "a plain scenario");
         let rerun = ok(afc(&["run", p(&file), "--json", "--out", p(&d.join("rerun")), "--quiet"], &[]));
         let s: Value = serde_json::from_slice(&rerun.stdout).unwrap();
-        assert_eq!(s["allocation"], w["allocation"], "the file runs its allocation without --allocation");
+        assert_eq!(
+            s["allocation"], w["allocation"],
+            "the file runs its allocation without --allocation"
+        );
         let row = runs
             .iter()
             .find(|r| r["draw"] == w["draw"] && r["allocation"] == w["allocation"])
@@ -282,11 +332,31 @@ fn a_bad_sweep_table_is_located_and_writes_nothing() {
     let d = Dir::new();
     let out = d.join("out");
     let cases: [(&str, &str, &[&str]); 6] = [
-        ("[sweep]\nvalue = [-1.0, 1.0]\nbogus = 1\n", "bogus = 1", &["sweep.bogus", "unknown field"]),
-        ("[sweep]\nvalue = [1.0, -1.0]\n", "value = [1.0, -1.0]", &["sweep.value", "low <= high"]),
-        ("[sweep]\nvalue = [1.0, 2.0, 3.0]\n", "value = [1.0, 2.0, 3.0]", &["sweep.value", "2 numbers"]),
-        ("[sweep]\nvalue = [0.0, 1.0]\nstart = [1.0, 9.0]\n", "start = [1.0, 9.0]", &["sweep.start", "duration"]),
-        ("[sweep]\nvalue = [0.0, 1.0]\n[sweep.parameters]\nmass = [1.0, 2.0]\n", "mass = [1.0, 2.0]", &["sweep.parameters.mass", "no parameter `mass`"]),
+        (
+            "[sweep]\nvalue = [-1.0, 1.0]\nbogus = 1\n",
+            "bogus = 1",
+            &["sweep.bogus", "unknown field"],
+        ),
+        (
+            "[sweep]\nvalue = [1.0, -1.0]\n",
+            "value = [1.0, -1.0]",
+            &["sweep.value", "low <= high"],
+        ),
+        (
+            "[sweep]\nvalue = [1.0, 2.0, 3.0]\n",
+            "value = [1.0, 2.0, 3.0]",
+            &["sweep.value", "2 numbers"],
+        ),
+        (
+            "[sweep]\nvalue = [0.0, 1.0]\nstart = [1.0, 9.0]\n",
+            "start = [1.0, 9.0]",
+            &["sweep.start", "duration"],
+        ),
+        (
+            "[sweep]\nvalue = [0.0, 1.0]\n[sweep.parameters]\nmass = [1.0, 2.0]\n",
+            "mass = [1.0, 2.0]",
+            &["sweep.parameters.mass", "no parameter `mass`"],
+        ),
         ("[sweep]\nvalue = \"x\"\n", "value = \"x\"", &["sweep.value", "a range [low, high]"]),
     ];
     for (extra, marker, needles) in cases {
@@ -328,10 +398,17 @@ fn a_limit_sweep_finds_where_each_allocation_breaks_down() {
     // no failure: the error settles from the initial offset when the limits can hold the
     // platform up, and cannot at 0.3 × the limits
     let full = short(12.0, "");
-    let text = format!("{}{}", &full[..full.find("[[failure]]").unwrap()], &full[full.find("[simulation]").unwrap()..]);
+    let text = format!(
+        "{}{}",
+        &full[..full.find("[[failure]]").unwrap()],
+        &full[full.find("[simulation]").unwrap()..]
+    );
     let sc = d.write("lim.toml", &text);
     let out = d.join("lim");
-    let o = ok(afc(&["sweep", p(&sc), "--limit-scale", "0.3:0.9:3", "--out", p(&out), "--json"], &[]));
+    let o = ok(afc(
+        &["sweep", p(&sc), "--limit-scale", "0.3:0.9:3", "--out", p(&out), "--json"],
+        &[],
+    ));
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
     let points = r["points"].as_array().unwrap();
     assert_eq!(points.len(), 6);
@@ -384,13 +461,28 @@ fn compare_overlays_fixed_and_qp_and_plot_redraws_a_run_from_its_log() {
     let svg = std::fs::read_to_string(out.join("compare.svg")).unwrap();
     let doc = roxmltree::Document::parse(&svg).unwrap();
     let series: Vec<&str> = doc.descendants().filter_map(|n| n.attribute("data-series")).collect();
-    for s in ["x_o1 fixed", "x_o1 qp", "x_o1 reference", "error norm fixed", "error norm qp", "pattern u2 qp"] {
+    for s in [
+        "x_o1 fixed",
+        "x_o1 qp",
+        "x_o1 reference",
+        "error norm fixed",
+        "error norm qp",
+        "pattern u2 qp",
+    ] {
         assert!(series.contains(&s), "{s} in {series:?}");
     }
     // u1..u3 once per allocation's effort panel
     assert_eq!(series.iter().filter(|s| **s == "u1").count(), 2);
     let t = texts(&doc);
-    for label in ["x_o1 (m)", "effort, fixed (N)", "effort, qp (N)", "time (s)", "limits \u{2212}150, 150", "u1 failed", "u2 failed"] {
+    for label in [
+        "x_o1 (m)",
+        "effort, fixed (N)",
+        "effort, qp (N)",
+        "time (s)",
+        "limits \u{2212}150, 150",
+        "u1 failed",
+        "u2 failed",
+    ] {
         assert!(t.iter().any(|x| x == label), "`{label}` in {t:?}");
     }
     assert!(t.iter().any(|x| x.starts_with("cmp \u{2014} fixed vs qp allocation")));
@@ -398,7 +490,10 @@ fn compare_overlays_fixed_and_qp_and_plot_redraws_a_run_from_its_log() {
     assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("rule")).count(), 4);
     let frames = doc.descendants().filter(|n| n.attribute("class") == Some("frame")).count();
     assert_eq!(frames, 2 + 1 + 2 + 1);
-    assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("failure")).count(), 2 * frames);
+    assert_eq!(
+        doc.descendants().filter(|n| n.attribute("class") == Some("failure")).count(),
+        2 * frames
+    );
 
     // the run's figure redrawn from its log is the figure written during the run (the
     // failures start and end on recorded steps)
@@ -441,7 +536,8 @@ fn follow<'a>(mut v: &'a Value, path: &str) -> Option<&'a Value> {
 
 #[test]
 fn the_foxglove_layout_names_topics_and_fields_that_a_log_has() {
-    let layout: Value = serde_json::from_str(&std::fs::read_to_string(Path::new(MANIFEST_DIR).join("docs/foxglove-layout.json")).unwrap()).unwrap();
+    let layout: Value =
+        serde_json::from_str(&std::fs::read_to_string(Path::new(MANIFEST_DIR).join("docs/foxglove-layout.json")).unwrap()).unwrap();
     let mut paths = Vec::new();
     layout_paths(&layout, &mut paths);
     assert!(paths.len() >= 8, "{paths:?}");

@@ -112,7 +112,12 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
         let result = limit_sweep::run(&sc, &grid, a.solver, jobs, &progress)?;
         limit_sweep::write(&sc, &result, &out)?;
         let mut table = limit_sweep::table(&result);
-        table.push_str(&format!("\nwritten: {}\n", ["limits.csv", "limits.json", "limits.svg"].map(|f| out.join(f).display().to_string()).join(", ")));
+        table.push_str(&format!(
+            "\nwritten: {}\n",
+            ["limits.csv", "limits.json", "limits.svg"]
+                .map(|f| out.join(f).display().to_string())
+                .join(", ")
+        ));
         print(a.json, &table, &result);
         return Ok(());
     }

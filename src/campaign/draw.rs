@@ -64,11 +64,7 @@ pub fn draw(sw: &SweepConfig, duration: f64, seed: u64, index: u64) -> Drawn {
     let (lo, hi) = sw.events;
     let count = lo + pick(&mut g, hi - lo + 1);
     let limit_scale = sw.limit_scale.at(uniform(&mut g));
-    let parameters = sw
-        .parameters
-        .iter()
-        .map(|(k, r)| (k.clone(), r.at(uniform(&mut g))))
-        .collect();
+    let parameters = sw.parameters.iter().map(|(k, r)| (k.clone(), r.at(uniform(&mut g)))).collect();
     let mut t = sw.start.at(uniform(&mut g));
     let mut events = Vec::new();
     for e in 0..count {

@@ -156,7 +156,13 @@ pub fn breakdown(allocation: AllocationMode, points: &[&Point]) -> Breakdown {
 }
 
 /// Runs the sweep on `jobs` threads.
-pub fn run(sc: &Scenario, grid: &ScaleGrid, solver: Option<SolverChoice>, jobs: usize, progress: &Progress) -> Result<LimitSweep, CampaignError> {
+pub fn run(
+    sc: &Scenario,
+    grid: &ScaleGrid,
+    solver: Option<SolverChoice>,
+    jobs: usize,
+    progress: &Progress,
+) -> Result<LimitSweep, CampaignError> {
     let limits = &sc.config.limits;
     if !limits.any() {
         return Err(CampaignError::Input(format!(
@@ -176,9 +182,16 @@ pub fn run(sc: &Scenario, grid: &ScaleGrid, solver: Option<SolverChoice>, jobs: 
             .map(|&(mode, s)| {
                 let text = scaled_text(sc, s, &format!("afc sweep {} --limit-scale: limits × {s}", sc.name));
                 let name = format!("{}-limits{s}", sc.name);
-                let outcome = scenario::parse(&name, &sc.path, &text)
-                    .map_err(|e| e.to_string())
-                    .and_then(|v| run_metrics(&v, Overrides { allocation: Some(mode), solver }, &mut []));
+                let outcome = scenario::parse(&name, &sc.path, &text).map_err(|e| e.to_string()).and_then(|v| {
+                    run_metrics(
+                        &v,
+                        Overrides {
+                            allocation: Some(mode),
+                            solver,
+                        },
+                        &mut [],
+                    )
+                });
                 let drawn = Drawn {
                     limit_scale: s,
                     parameters: Vec::new(),
@@ -222,7 +235,9 @@ fn num(v: Option<f64>) -> String {
 
 /// `limits.csv`: one line per run.
 pub fn csv(r: &LimitSweep) -> String {
-    let mut o = String::from("scale,allocation,status,settled,segments,segments_settled,rms,peak,final,worst_tail_ratio,saturation_fraction,limit_fraction\n");
+    let mut o = String::from(
+        "scale,allocation,status,settled,segments,segments_settled,rms,peak,final,worst_tail_ratio,saturation_fraction,limit_fraction\n",
+    );
     for p in &r.points {
         let _ = writeln!(
             o,
@@ -264,7 +279,11 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
         label: format!(
             "actuator limit scale (\u{d7} the scenario's limits: {}{})",
             limits_text(r),
-            if effort_unit.is_empty() { String::new() } else { format!(" {effort_unit}") }
+            if effort_unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {effort_unit}")
+            }
         ),
         ticks: crate::record::svg::linear_ticks(lo, hi, 10),
     };
@@ -278,7 +297,11 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
         let mut lines = Vec::new();
         let mut rules = Vec::new();
         for (k, b) in r.breakdown.iter().enumerate() {
-            let pts: Vec<&Point> = r.points.iter().filter(|p| p.allocation == b.allocation && get(p).is_some()).collect();
+            let pts: Vec<&Point> = r
+                .points
+                .iter()
+                .filter(|p| p.allocation == b.allocation && get(p).is_some())
+                .collect();
             for p in &pts {
                 let v = get(p).expect("filtered");
                 vlo = vlo.min(v);
@@ -306,11 +329,7 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
         if vlo > vhi {
             (vlo, vhi) = (1e-3, 1.0);
         }
-        let mut panel = Panel::new(
-            with_unit(what, norm_unit),
-            Scale::log(vlo, vhi),
-            lines,
-        );
+        let mut panel = Panel::new(with_unit(what, norm_unit), Scale::log(vlo, vhi), lines);
         panel.rules = rules;
         panels.push(panel);
     }
@@ -328,9 +347,8 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
 
 /// Writes `limits.csv`, `limits.json` and `limits.svg` into `out`.
 pub fn write(_sc: &Scenario, r: &LimitSweep, out: &Path) -> Result<(), CampaignError> {
-    let svg = figure(r).map_err(|(series, x, v)| {
-        CampaignError::Input(format!("limits.svg: cannot draw `{series}` at scale {x}: value {v}"))
-    })?;
+    let svg =
+        figure(r).map_err(|(series, x, v)| CampaignError::Input(format!("limits.svg: cannot draw `{series}` at scale {x}: value {v}")))?;
     let mut json = serde_json::to_vec_pretty(r).expect("limit sweep serializes");
     json.push(b'\n');
     write_atomic(&out.join("limits.csv"), csv(r).as_bytes())?;
@@ -342,8 +360,18 @@ pub fn write(_sc: &Scenario, r: &LimitSweep, out: &Path) -> Result<(), CampaignE
 /// The table printed after a limit sweep.
 pub fn table(r: &LimitSweep) -> String {
     let mut o = String::new();
-    let _ = writeln!(o, "limit sweep {} — limits {} scaled by {} factors", r.scenario, limits_text(r), r.scales.len());
-    let _ = writeln!(o, "\n{:>8}  {:>12} {:>12} {:>8}   {:>12} {:>12} {:>8}", "scale", "fixed rms", "fixed peak", "settles", "qp rms", "qp peak", "settles");
+    let _ = writeln!(
+        o,
+        "limit sweep {} — limits {} scaled by {} factors",
+        r.scenario,
+        limits_text(r),
+        r.scales.len()
+    );
+    let _ = writeln!(
+        o,
+        "\n{:>8}  {:>12} {:>12} {:>8}   {:>12} {:>12} {:>8}",
+        "scale", "fixed rms", "fixed peak", "settles", "qp rms", "qp peak", "settles"
+    );
     let e = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{x:.4e}"));
     for &s in &r.scales {
         let at = |m: AllocationMode| r.points.iter().find(|p| p.allocation == m && p.scale == s);
@@ -352,11 +380,22 @@ pub fn table(r: &LimitSweep) -> String {
                 "{:>12} {:>12} {:>8}",
                 e(p.rms),
                 e(p.peak),
-                if p.status != "ok" { "FAILED" } else if p.settled { "yes" } else { "no" }
+                if p.status != "ok" {
+                    "FAILED"
+                } else if p.settled {
+                    "yes"
+                } else {
+                    "no"
+                }
             ),
             None => String::new(),
         };
-        let _ = writeln!(o, "{s:>8.3}  {}   {}", cell(at(AllocationMode::Fixed)), cell(at(AllocationMode::Qp)));
+        let _ = writeln!(
+            o,
+            "{s:>8.3}  {}   {}",
+            cell(at(AllocationMode::Fixed)),
+            cell(at(AllocationMode::Qp))
+        );
     }
     let _ = writeln!(o);
     for b in &r.breakdown {
@@ -364,7 +403,8 @@ pub fn table(r: &LimitSweep) -> String {
             o,
             "{:<6} every segment settles down to scale {} (smallest settling scale {}{})",
             b.allocation.name(),
-            b.settles_down_to.map_or("— (not even at the largest)".into(), |s| format!("{s:.3}")),
+            b.settles_down_to
+                .map_or("— (not even at the largest)".into(), |s| format!("{s:.3}")),
             b.smallest_settling_scale.map_or("—".into(), |s| format!("{s:.3}")),
             if b.monotone { "" } else { "; not monotone" }
         );

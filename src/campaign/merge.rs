@@ -87,7 +87,10 @@ pub fn gather(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Row>), CampaignError> {
         ));
     }
     sort_rows(&mut rows);
-    if rows.windows(2).any(|w| w[0].draw == w[1].draw && w[0].allocation == w[1].allocation) {
+    if rows
+        .windows(2)
+        .any(|w| w[0].draw == w[1].draw && w[0].allocation == w[1].allocation)
+    {
         return bad("a run appears twice across the shards".into());
     }
     Ok((Manifest { shard: None, ..manifest }, rows))

@@ -33,7 +33,7 @@ use crate::control::AllocationMode;
 use crate::metrics::Summary;
 use crate::record::{write_atomic, RecordError, Recorder};
 use crate::scenario::{self, sweep::SweepConfig, Overrides, Scenario, SolverChoice};
-use draw::{DrawnEvent, Drawn};
+use draw::{Drawn, DrawnEvent};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use shard::Shard;

@@ -26,11 +26,7 @@ impl Shard {
         let (Some(id), Some(count)) = (var("SLURM_ARRAY_TASK_ID"), var("SLURM_ARRAY_TASK_COUNT")) else {
             return Ok(None);
         };
-        let num = |name: &str, v: &str| {
-            v.trim()
-                .parse::<u64>()
-                .map_err(|_| format!("{name}={v:?} is not a whole number"))
-        };
+        let num = |name: &str, v: &str| v.trim().parse::<u64>().map_err(|_| format!("{name}={v:?} is not a whole number"));
         let id = num("SLURM_ARRAY_TASK_ID", &id)?;
         let count = num("SLURM_ARRAY_TASK_COUNT", &count)?;
         let min = match var("SLURM_ARRAY_TASK_MIN") {
@@ -91,9 +87,8 @@ mod tests {
 
     #[test]
     fn reads_slurm_array_variables() {
-        let env = |pairs: &'static [(&'static str, &'static str)]| {
-            move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
-        };
+        let env =
+            |pairs: &'static [(&'static str, &'static str)]| move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string());
         assert_eq!(Shard::from_slurm(env(&[])), Ok(None));
         assert_eq!(
             Shard::from_slurm(env(&[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4")])),

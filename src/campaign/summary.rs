@@ -212,7 +212,11 @@ fn opt(v: Option<f64>) -> String {
 pub fn table(s: &CampaignSummary) -> String {
     let mut o = String::new();
     let shard = s.shard.map(|sh| format!(", shard {sh}")).unwrap_or_default();
-    let _ = writeln!(o, "campaign {} — seed {}, {} draws{shard}, {} runs", s.scenario, s.seed, s.samples, s.runs);
+    let _ = writeln!(
+        o,
+        "campaign {} — seed {}, {} draws{shard}, {} runs",
+        s.scenario, s.seed, s.samples, s.runs
+    );
     let _ = write!(o, "\n{:<36}", "");
     for a in &s.allocations {
         let _ = write!(o, "{:>14}", a.allocation.name());

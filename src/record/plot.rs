@@ -40,7 +40,9 @@ fn floats(v: &Value, key: &str) -> Result<Vec<f64>, String> {
 }
 
 fn float(v: &Value, key: &str) -> Result<f64, String> {
-    v.get(key).and_then(Value::as_f64).ok_or_else(|| format!("message without number `{key}`"))
+    v.get(key)
+        .and_then(Value::as_f64)
+        .ok_or_else(|| format!("message without number `{key}`"))
 }
 
 /// The step being assembled from its messages (one per topic, same log time).

@@ -114,7 +114,15 @@ impl Trace {
 
     /// A recorded step: per output its value and reference, the error norm, per actuator the
     /// applied effort, per pattern the mean χ.
-    pub fn push(&mut self, t: f64, output: &[f64], reference: &[f64], error_norm: f64, applied: &[f64], chi_means: impl Iterator<Item = f64>) {
+    pub fn push(
+        &mut self,
+        t: f64,
+        output: &[f64],
+        reference: &[f64],
+        error_norm: f64,
+        applied: &[f64],
+        chi_means: impl Iterator<Item = f64>,
+    ) {
         self.t_first.get_or_insert(t);
         self.t_last = t;
         let s = &mut self.sample;
@@ -149,7 +157,9 @@ impl Trace {
 
     /// The run's figure (see the [module docs](self)), written to `path` in messages.
     pub fn figure(&self, path: &std::path::Path) -> Result<String, RecordError> {
-        let (t0, t1, windows) = self.closed().ok_or_else(|| RecordError::NothingToPlot { path: path.to_path_buf() })?;
+        let (t0, t1, windows) = self
+            .closed()
+            .ok_or_else(|| RecordError::NothingToPlot { path: path.to_path_buf() })?;
         let info = &self.info;
         let chart = Chart {
             title: format!("{} \u{2014} {} allocation", info.scenario, info.allocation.name()),
@@ -175,7 +185,6 @@ impl Trace {
         })
     }
 }
-
 
 /// Where the series of a run sit in a sample.
 #[derive(Clone, Copy, PartialEq)]
@@ -212,7 +221,6 @@ impl Layout {
         2 * self.n + 1 + self.m + self.patterns
     }
 }
-
 
 impl Format for SvgFormat {
     fn validate(info: &RunInfo, _: &Setup) -> Result<(), RunProblem> {
@@ -603,7 +611,11 @@ pub fn units(system: &str, outputs: &[String]) -> (Vec<&'static str>, &'static s
     let (out, effort): (Vec<&'static str>, &'static str) = match system {
         "platform_ch4" | "platform_ch6" | "manipulator_ch7" | "helicopter_ch8" | "hexapod_ch5" => (
             outputs.iter().map(|o| if angle(o) { "rad" } else { "m" }).collect(),
-            if matches!(system, "manipulator_ch7" | "helicopter_ch8") { "N\u{b7}m" } else { "N" },
+            if matches!(system, "manipulator_ch7" | "helicopter_ch8") {
+                "N\u{b7}m"
+            } else {
+                "N"
+            },
         ),
         _ => (vec![""; outputs.len()], ""),
     };
@@ -779,16 +791,29 @@ fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -
     };
     let mut panels = Vec::new();
     for (i, name) in info.output_names.iter().enumerate() {
-        let (lo, hi) = value_range(runs.iter().flat_map(|r| [&r.points[l.output(i)][..], &r.points[l.reference(i)][..]]));
+        let (lo, hi) = value_range(
+            runs.iter()
+                .flat_map(|r| [&r.points[l.output(i)][..], &r.points[l.reference(i)][..]]),
+        );
         let mut lines: Vec<Line> = runs
             .iter()
             .enumerate()
             .map(|(k, r)| {
-                let color = if single { PALETTE[i % PALETTE.len()] } else { PALETTE[k % PALETTE.len()] };
+                let color = if single {
+                    PALETTE[i % PALETTE.len()]
+                } else {
+                    PALETTE[k % PALETTE.len()]
+                };
                 curve(r, format!("{name}{}", suffix(r)), color, r.dash, l.output(i))
             })
             .collect();
-        lines.push(curve(&runs[0], format!("{name} reference"), REFERENCE, Some(REFERENCE_DASH), l.reference(i)));
+        lines.push(curve(
+            &runs[0],
+            format!("{name} reference"),
+            REFERENCE,
+            Some(REFERENCE_DASH),
+            l.reference(i),
+        ));
         if !single {
             // the reference last, so it stays visible over the runs
             lines.last_mut().expect("a reference").dash = Some("2 3");
@@ -801,7 +826,15 @@ fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -
         Scale::log(lo, hi),
         runs.iter()
             .enumerate()
-            .map(|(k, r)| curve(r, format!("error norm{}", suffix(r)), PALETTE[k % PALETTE.len()], r.dash, l.error_norm()))
+            .map(|(k, r)| {
+                curve(
+                    r,
+                    format!("error norm{}", suffix(r)),
+                    PALETTE[k % PALETTE.len()],
+                    r.dash,
+                    l.error_norm(),
+                )
+            })
             .collect(),
     ));
     for r in runs {
@@ -828,12 +861,24 @@ fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -
                 });
             }
         }
-        let title = if single { "applied effort".to_string() } else { format!("effort, {}", r.name) };
+        let title = if single {
+            "applied effort".to_string()
+        } else {
+            format!("effort, {}", r.name)
+        };
         let mut panel = Panel::new(
             with_unit(&title, effort_unit),
             Scale::linear(lo, hi),
             (0..l.m)
-                .map(|j| curve(r, format!("u{}", j + 1), PALETTE[j % PALETTE.len()], STYLES[j % STYLES.len()], l.applied(j)))
+                .map(|j| {
+                    curve(
+                        r,
+                        format!("u{}", j + 1),
+                        PALETTE[j % PALETTE.len()],
+                        STYLES[j % STYLES.len()],
+                        l.applied(j),
+                    )
+                })
                 .collect(),
         );
         panel.rules = rules;
@@ -845,10 +890,20 @@ fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -
     for r in runs {
         for (p, pat) in info.patterns.iter().enumerate() {
             let dash = if single { STYLES[p % STYLES.len()] } else { r.dash };
-            lines.push(curve(r, format!("pattern {}{}", pat.name, suffix(r)), PALETTE[p % PALETTE.len()], dash, l.chi(p)));
+            lines.push(curve(
+                r,
+                format!("pattern {}{}", pat.name, suffix(r)),
+                PALETTE[p % PALETTE.len()],
+                dash,
+                l.chi(p),
+            ));
         }
     }
-    panels.push(Panel::new("mean \u{3c7}".to_string(), Scale::linear(lo.min(0.0), hi.max(1.0)), lines));
+    panels.push(Panel::new(
+        "mean \u{3c7}".to_string(),
+        Scale::linear(lo.min(0.0), hi.max(1.0)),
+        lines,
+    ));
     panels
 }
 
@@ -876,7 +931,9 @@ pub fn compare_figure(runs: &[(&str, &Trace)], limits: Limits<'_>, path: &std::p
         if Layout::of(&t.info) != Layout::of(&first.info) {
             return Err(RecordError::Run {
                 path: path.to_path_buf(),
-                problem: RunProblem::Mismatch(format!("{name} and {first_name} do not have the same outputs, actuators and patterns")),
+                problem: RunProblem::Mismatch(format!(
+                    "{name} and {first_name} do not have the same outputs, actuators and patterns"
+                )),
             });
         }
     }
@@ -1087,11 +1144,12 @@ impl Chart {
             );
             // legend, right of the frame
             let lx = LEFT + PLOT_W + 14.0;
-            let entries = panel
-                .lines
-                .iter()
-                .map(|l| (&l.label, l.color, l.dash))
-                .chain(panel.rules.iter().filter_map(|r| r.label.as_ref().map(|label| (label, r.color, r.dash))));
+            let entries = panel.lines.iter().map(|l| (&l.label, l.color, l.dash)).chain(
+                panel
+                    .rules
+                    .iter()
+                    .filter_map(|r| r.label.as_ref().map(|label| (label, r.color, r.dash))),
+            );
             for (r, (label, color, dash)) in entries.enumerate() {
                 let y = top + 12.0 + 16.0 * r as f64;
                 let _ = writeln!(

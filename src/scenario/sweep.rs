@@ -129,7 +129,10 @@ fn range(loc: &Locator, path: &str, r: &RangeSpec) -> Result<Range, ScenarioErro
         }
     };
     if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-        return Err(loc.error(path, format!("expected a range [low, high] with finite low <= high, got [{lo}, {hi}]")));
+        return Err(loc.error(
+            path,
+            format!("expected a range [low, high] with finite low <= high, got [{lo}, {hi}]"),
+        ));
     }
     Ok(Range { lo, hi })
 }
@@ -182,12 +185,18 @@ pub fn validate(f: &ScenarioFile, raw: &toml::Table, loc: &Locator, cfg: &Scenar
     if !(start.lo >= 0.0 && start.hi < d) {
         return Err(loc.error(
             "sweep.start",
-            format!("expected times in [0, {d}) s (the run's duration), got [{}, {}]", start.lo, start.hi),
+            format!(
+                "expected times in [0, {d}) s (the run's duration), got [{}, {}]",
+                start.lo, start.hi
+            ),
         ));
     }
     let length = opt_range(loc, "sweep.length", &s.length, Range { lo: 0.1 * d, hi: 0.3 * d })?;
     if !(length.lo > 0.0) {
-        return Err(loc.error("sweep.length", format!("expected positive durations in s, got [{}, {}]", length.lo, length.hi)));
+        return Err(loc.error(
+            "sweep.length",
+            format!("expected positive durations in s, got [{}, {}]", length.lo, length.hi),
+        ));
     }
     let gap = opt_range(loc, "sweep.gap", &s.gap, Range { lo: 0.05 * d, hi: 0.2 * d })?;
     if !(gap.lo >= 0.0) {
@@ -204,16 +213,15 @@ pub fn validate(f: &ScenarioFile, raw: &toml::Table, loc: &Locator, cfg: &Scenar
     if signals.is_empty() {
         return Err(loc.error("sweep.signals", "expected at least one of \"constant\", \"complete\""));
     }
-    let value = match (&s.value, signals.contains(&SweepSignal::Constant)) {
-        (Some(r), _) => range(loc, "sweep.value", r)?,
-        (None, false) => Range::fixed(0.0),
-        (None, true) => {
-            return Err(loc.error(
+    let value =
+        match (&s.value, signals.contains(&SweepSignal::Constant)) {
+            (Some(r), _) => range(loc, "sweep.value", r)?,
+            (None, false) => Range::fixed(0.0),
+            (None, true) => return Err(loc.error(
                 "sweep",
                 "a campaign with \"constant\" failures needs `value`: the range [low, high] of the locked values, in the actuator's unit",
-            ))
-        }
-    };
+            )),
+        };
     let limit_scale = opt_range(loc, "sweep.limit_scale", &s.limit_scale, Range::fixed(1.0))?;
     if !(limit_scale.lo > 0.0) {
         return Err(loc.error(
