@@ -10,6 +10,7 @@
 // so that NaN fails every check.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod campaign;
 pub mod control;
 pub mod divergence;
 pub mod events;
@@ -18,6 +19,7 @@ pub mod interrupt;
 pub mod metrics;
 pub mod outcome;
 pub mod plants;
+pub mod progress;
 pub mod record;
 pub mod report;
 pub mod scenario;

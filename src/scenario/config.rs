@@ -41,6 +41,8 @@ pub struct ScenarioConfig {
     pub allocation: AllocationConfig,
     /// `[simulation] max_output_error, max_state`, or their defaults for this scenario
     pub bounds: DivergenceBounds,
+    /// `[sweep]`, for `afc sweep` (see [`super::sweep`])
+    pub sweep: Option<super::sweep::SweepConfig>,
 }
 
 /// The `[allocation]` table, validated. `rules` has one entry per admissible pattern.
@@ -170,6 +172,7 @@ pub fn validate(f: &ScenarioFile, loc: &Locator) -> Result<ScenarioConfig, Scena
         limits,
         allocation,
         bounds,
+        sweep: None,
     })
 }
 
