@@ -17,3 +17,4 @@ mod scenarios;
 mod scenarios_ch5;
 mod scenarios_ch7;
 mod scenarios_ch8;
+mod solvers;
