@@ -124,7 +124,9 @@ fn main() -> ExitCode {
         Some(Command::Compare { args }) => compare(args),
         Some(Command::List) => list(),
         Some(Command::Sweep(args)) => sweep(args),
-        Some(Command::SweepMerge(args)) => afc::campaign::cli::sweep_merge(args).map(|()| Status::Completed).map_err(Failure::from),
+        Some(Command::SweepMerge(args)) => afc::campaign::cli::sweep_merge(args)
+            .map(|()| Status::Completed)
+            .map_err(Failure::from),
         Some(Command::Plot { mcap, out }) => plot(&mcap, out),
     };
     match result {
