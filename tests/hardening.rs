@@ -215,7 +215,8 @@ fn sigterm_stops_both_runs_of_compare() {
         assert!(steps > 0 && steps < 2_000_000, "{mode}: {steps}");
         check_stopped_mcap(&out.join(format!("{mode}.mcap")), steps, f64::INFINITY);
     }
-    assert_eq!(entries(&out), ["fixed.mcap", "fixed.svg", "qp.mcap", "qp.svg"]);
+    // (`compare` also draws compare.svg from the two logs, complete up to their stops)
+    assert_eq!(entries(&out), ["compare.svg", "fixed.mcap", "fixed.svg", "qp.mcap", "qp.svg"]);
 }
 
 #[test]
@@ -403,7 +404,8 @@ fn a_diverging_run_stops_with_exit_3_its_reason_time_and_finished_logs() {
             python_check(&mcap);
         }
     }
-    assert_eq!(entries(&out), ["fixed.mcap", "fixed.svg", "qp.mcap", "qp.svg"]);
+    // (`compare` also draws compare.svg from the two logs, complete up to their stops)
+    assert_eq!(entries(&out), ["compare.svg", "fixed.mcap", "fixed.svg", "qp.mcap", "qp.svg"]);
 }
 
 #[test]
