@@ -997,7 +997,7 @@ impl Compensator {
         let h = self.command.len();
         let nf = self.pattern.failed.len();
         let k = 1 + p + nf;
-        let nb = if nf == 0 { 0 } else { self.fvals.len() / nf };
+        let nb = self.fvals.len().checked_div(nf).unwrap_or(0);
         let mut s = [[0.0f64; CAP]; K_MAX];
         s[0][..n].copy_from_slice(sig.w0.as_slice());
         for (col, y) in s[1..1 + p].iter_mut().zip(sig.y.as_slice().chunks_exact(n)) {
