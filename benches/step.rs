@@ -59,6 +59,7 @@ fn scenario_with_duration(duration: f64) -> Scenario {
     // A scenario's failures must start inside its duration; the ones after the shortened end
     // cannot affect the run, so they are dropped.
     sc.file.failures.retain(|f| f.start < duration);
+    sc.revalidate().expect("the shortened scenario is valid");
     sc
 }
 
@@ -146,6 +147,8 @@ fn case_scenario(case: &Case) -> Scenario {
     }
     sc.file.simulation.duration = case.state_at;
     sc.file.failures.retain(|f| f.start < case.state_at);
+    sc.file.parameter_changes.retain(|c| c.time < case.state_at);
+    sc.revalidate().expect("the shortened scenario is valid");
     sc
 }
 

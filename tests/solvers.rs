@@ -5,7 +5,7 @@
 //!
 //! Not 1e-6: Clarabel's answers are polished to the same active set and KKT-verified, but its
 //! last digits differ from the exact path's, and the closed adaptive loop carries such
-//! differences along. Measured on these windows: 6e-6 relative on ch4's final error (8e-6 m);
+//! differences along. Measured over the full-length runs: 6e-6 relative on ch4's final error (8e-6 m);
 //! errors near zero are compared to 1e-6 of the run's peak error instead. Not asserted:
 //! `ch7_constant_failure_limited`, where the runs part by 2.4e-3 in the RMS error of the
 //! segment after the failure (2.227e-3 against 2.221e-3 m) and by 15 % in a final error of
@@ -36,6 +36,7 @@ fn cut(name: &str) -> Scenario {
     sc.file.simulation.duration = end;
     sc.file.failures.retain(|f| f.start < end);
     sc.file.parameter_changes.retain(|c| c.time < end);
+    sc.revalidate().unwrap_or_else(|e| panic!("{e}"));
     sc
 }
 

@@ -120,6 +120,19 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
 }
 
 impl Scenario {
+    /// Validates `self.file` again after it was edited in code (tests, benches, campaigns'
+    /// variants): [`Scenario::build`] runs what `config` holds, not the file.
+    pub fn revalidate(&mut self) -> Result<(), ScenarioError> {
+        let loc = Locator {
+            file: self.path.clone(),
+            text: &self.text,
+        };
+        let sweep = self.config.sweep.take();
+        self.config = config::validate(&self.file, &loc)?;
+        self.config.sweep = sweep;
+        Ok(())
+    }
+
     /// The allocation mode after overrides.
     pub fn mode(&self, ov: Overrides) -> AllocationMode {
         ov.allocation.unwrap_or(self.config.allocation.mode)
