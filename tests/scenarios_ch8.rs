@@ -1,8 +1,9 @@
 //! The ch. 8 helicopter scenarios end to end: the thesis's run converges after the failure and
 //! mass drop (fixed and QP) with the body within 1 cm and 0.01 rad of the reference at the end,
 //! the full banks hold every pattern (299 and 42, none left out), the limited variant makes
-//! the fixed bank clip while the QP stays inside the limits, and `[[parameter_change]]`
-//! changes the plant at its time and only then.
+//! the fixed bank clip while the QP stays inside the limits (also on the 299-pattern bank, over
+//! a shortened window, where the fixed bank clips only after the failure and the QP tracks no
+//! worse), and `[[parameter_change]]` changes the plant at its time and only then.
 
 use crate::common::{assert_converges, scenario};
 use afc::metrics::Summary;
@@ -110,6 +111,57 @@ fn ch8_limited_the_fixed_bank_clips_and_the_qp_stays_inside() {
     assert!(qp.limit_fraction > 0.5, "the QP should use the limits, not avoid them");
     assert_converges(&qp);
     assert_body_on_reference(&e, 70.0);
+}
+
+#[test]
+fn ch8_full_bank_limited_the_qp_loses_nothing_and_tracks_no_worse() {
+    // The 299-pattern bank with the failure and the mass drop moved from 50 s to 2 s, 4 s in
+    // all (the 200 s runs are in docs/systems/ch8.md). Before the failure the limits should
+    // hardly bind (with γ_θ = 1000 the start-up rang and the fixed bank's clipping trimmed it,
+    // so the QP tracked worse there); after it the fixed bank clips and the QP delivers
+    // everything, inside the limits.
+    let edits = [
+        ("start = 50.0", "start = 2.0"),
+        ("start = 50.0", "start = 2.0"),
+        ("start = 50.0", "start = 2.0"),
+        ("time = 50.0", "time = 2.0"),
+        ("duration = 200.0", "duration = 4.0"),
+    ];
+    let (fixed, _) = run("ch8_full_bank_limited", &edits, AllocationMode::Fixed);
+    let (qp, _) = run("ch8_full_bank_limited", &edits, AllocationMode::Qp);
+    assert_eq!(fixed.segments.len(), 2);
+    // (the start-up touches the knee limits on ≈ 65 steps, 3 % of the first 2 s; at γ_θ = 1000
+    // it clipped on 43 % of them)
+    assert!(
+        fixed.segments[0].saturation_fraction < 0.05,
+        "start-up clipped on {} of the steps",
+        fixed.segments[0].saturation_fraction
+    );
+    assert!(fixed.segments[1].saturation_fraction > 0.9 && fixed.force_error_rms > 100.0);
+    assert!(
+        qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
+        "QP lost {} vs fixed {}",
+        qp.force_error_rms,
+        fixed.force_error_rms
+    );
+    assert_eq!(qp.saturation_fraction, 0.0);
+    for (f, q) in fixed.segments.iter().zip(&qp.segments) {
+        assert!(
+            q.rms <= f.rms * (1.0 + 1e-3),
+            "segment {}–{} s: QP rms {} > fixed {}",
+            f.start_s,
+            f.end_s,
+            q.rms,
+            f.rms
+        );
+    }
+    assert!(
+        qp.tracking.rms <= fixed.tracking.rms,
+        "QP rms {} > fixed {}",
+        qp.tracking.rms,
+        fixed.tracking.rms
+    );
+    assert!(qp.estimates_inside_boxes && fixed.estimates_inside_boxes);
 }
 
 #[test]
