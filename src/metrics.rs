@@ -170,11 +170,13 @@ pub struct MetricsRecorder {
     qp_solves: u64,
     effort_peak: Vec<f64>,
     effort_sq: Vec<f64>,
-    chi_range: Vec<(f64, f64)>,
+    /// per pattern: the extent of each χ_ij (h), θ_ij (h × p), ρ_ij (h × |F|·nb, a row's
+    /// entries per (failed actuator, basis function): `k·nb + b`), folded into ranges per
+    /// column in `summary`
+    chi_extent: Vec<Extent>,
     chi_final: Vec<f64>,
-    theta_range: Vec<Vec<(f64, f64)>>,
-    /// per pattern, per (failed actuator, basis function) of a row: `k·nb + b`
-    rho_range: Vec<Vec<(f64, f64)>>,
+    theta_extent: Vec<Extent>,
+    rho_extent: Vec<Extent>,
     /// false once a non-finite estimate was seen (the boxes are checked in `summary`)
     inside: Vec<bool>,
     rho_boxes: Vec<Vec<(f64, f64)>>,
@@ -230,10 +232,10 @@ impl MetricsRecorder {
             qp_solves: 0,
             effort_peak: Vec::new(),
             effort_sq: Vec::new(),
-            chi_range: Vec::new(),
+            chi_extent: Vec::new(),
             chi_final: Vec::new(),
-            theta_range: Vec::new(),
-            rho_range: Vec::new(),
+            theta_extent: Vec::new(),
+            rho_extent: Vec::new(),
             inside: Vec::new(),
             rho_boxes,
         }
@@ -290,18 +292,20 @@ impl MetricsRecorder {
             .enumerate()
             .map(|(i, p)| PatternEstimates {
                 name: p.name.clone(),
-                chi: Range {
-                    min: self.chi_range[i].0,
-                    max: self.chi_range[i].1,
+                chi: {
+                    let r = self.chi_extent[i].range();
+                    Range { min: r.0, max: r.1 }
                 },
                 chi_final_mean: self.chi_final[i],
-                theta: self.theta_range[i].iter().map(|r| Range { min: r.0, max: r.1 }).collect(),
+                theta: self.theta_extent[i]
+                    .columns(info.params)
+                    .into_iter()
+                    .map(|r| Range { min: r.0, max: r.1 })
+                    .collect(),
                 rho: if p.failed.is_empty() {
                     None
                 } else {
-                    let all = self.rho_range[i]
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| (a.0.min(r.0), a.1.max(r.1)));
+                    let all = self.rho_extent[i].range();
                     Some(Range { min: all.0, max: all.1 })
                 },
                 inside_boxes: self.inside_boxes(i, &p.failed, info.basis_len),
@@ -359,18 +363,76 @@ impl MetricsRecorder {
     fn inside_boxes(&self, i: usize, failed: &[usize], basis_len: usize) -> bool {
         let within = |r: (f64, f64), b: (f64, f64)| r.0 >= b.0 && r.1 <= b.1;
         self.inside[i]
-            && within(self.chi_range[i], (0.0, 1.0))
-            && self.theta_range[i].iter().zip(&self.theta_box).all(|(&r, &b)| within(r, b))
-            && self.rho_range[i]
+            && within(self.chi_extent[i].range(), (0.0, 1.0))
+            && self.theta_extent[i]
+                .columns(self.theta_box.len())
+                .iter()
+                .zip(&self.theta_box)
+                .all(|(&r, &b)| within(r, b))
+            && self.rho_extent[i]
+                .columns(failed.len() * basis_len)
                 .iter()
                 .enumerate()
                 .all(|(kb, &r)| within(r, self.rho_boxes[failed[kb / basis_len]][kb % basis_len]))
     }
 }
 
-fn widen(r: &mut (f64, f64), x: f64) {
-    r.0 = r.0.min(x);
-    r.1 = r.1.max(x);
+/// The smallest and largest value seen at each position of a fixed-size slice.
+#[derive(Debug, Clone, Default)]
+struct Extent {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl Extent {
+    fn new(len: usize) -> Self {
+        Extent {
+            lo: vec![f64::INFINITY; len],
+            hi: vec![f64::NEG_INFINITY; len],
+        }
+    }
+
+    /// Widens every position to hold `values` (the extent's length); returns NaN if a value
+    /// is NaN or ±∞, else 0. A NaN widens nothing (the poison marks it).
+    fn widen(&mut self, values: &[f64]) -> f64 {
+        let n = values.len().min(self.lo.len());
+        let (lo, hi, values) = (&mut self.lo[..n], &mut self.hi[..n], &values[..n]);
+        let ((lc, lr), (hc, hr), (vc, vr)) = (lo.as_chunks_mut::<4>(), hi.as_chunks_mut::<4>(), values.as_chunks::<4>());
+        let mut poison = [0.0f64; 4];
+        for ((l, h), x) in lc.iter_mut().zip(hc.iter_mut()).zip(vc) {
+            for q in 0..4 {
+                l[q] = if x[q] < l[q] { x[q] } else { l[q] };
+                h[q] = if x[q] > h[q] { x[q] } else { h[q] };
+                poison[q] += x[q] * 0.0;
+            }
+        }
+        for ((l, h), &x) in lr.iter_mut().zip(hr.iter_mut()).zip(vr) {
+            *l = if x < *l { x } else { *l };
+            *h = if x > *h { x } else { *h };
+            poison[0] += x * 0.0;
+        }
+        (poison[0] + poison[1]) + (poison[2] + poison[3])
+    }
+
+    /// The range over every position (empty, (∞, −∞), if nothing was seen).
+    fn range(&self) -> (f64, f64) {
+        let lo = self.lo.iter().fold(f64::INFINITY, |a, &x| a.min(x));
+        let hi = self.hi.iter().fold(f64::NEG_INFINITY, |a, &x| a.max(x));
+        (lo, hi)
+    }
+
+    /// The range of each column when the slice is rows of `width` numbers.
+    fn columns(&self, width: usize) -> Vec<(f64, f64)> {
+        let mut out = vec![(f64::INFINITY, f64::NEG_INFINITY); width];
+        if width > 0 {
+            for (lo, hi) in self.lo.chunks_exact(width).zip(self.hi.chunks_exact(width)) {
+                for (r, (&l, &h)) in out.iter_mut().zip(lo.iter().zip(hi)) {
+                    *r = (r.0.min(l), r.1.max(h));
+                }
+            }
+        }
+        out
+    }
 }
 
 impl Recorder for MetricsRecorder {
@@ -383,14 +445,16 @@ impl Recorder for MetricsRecorder {
         self.effort_peak = vec![0.0; info.actuators];
         self.effort_sq = vec![0.0; info.actuators];
         let np = info.patterns.len();
-        self.chi_range = vec![(f64::INFINITY, f64::NEG_INFINITY); np];
         self.chi_final = vec![0.0; np];
-        self.theta_range = vec![vec![(f64::INFINITY, f64::NEG_INFINITY); info.params]; np];
-        self.rho_range = info
-            .patterns
-            .iter()
-            .map(|pat| vec![(f64::INFINITY, f64::NEG_INFINITY); pat.failed.len() * info.basis_len])
-            .collect();
+        let extents = |width: &dyn Fn(&crate::record::PatternInfo) -> usize| -> Vec<Extent> {
+            info.patterns
+                .iter()
+                .map(|pat| Extent::new(pat.healthy.len() * width(pat)))
+                .collect()
+        };
+        self.chi_extent = extents(&|_| 1);
+        self.theta_extent = extents(&|_| info.params);
+        self.rho_extent = extents(&|pat| pat.failed.len() * info.basis_len);
         self.inside = vec![true; np];
         self.info = Some(info.clone());
         Ok(())
@@ -434,35 +498,11 @@ impl Recorder for MetricsRecorder {
             }
         }
         self.at_limit += at_limit as u64;
-        let p = self.theta_box.len();
-        // Ranges only (the boxes are checked against them in `summary`): one min/max per
-        // value, in passes the compiler vectorizes. `poison` turns NaN on any NaN or ±∞ value.
+        // Extents only (folded into ranges and checked against the boxes in `summary`): an
+        // elementwise min/max the compiler vectorizes. `poison` turns NaN on any NaN or ±∞.
         for (i, pv) in v.patterns.iter().enumerate() {
-            let mut poison = 0.0f64;
-            let cr = &mut self.chi_range[i];
-            for &c in pv.chi {
-                widen(cr, c);
-                poison += c * 0.0;
-            }
+            let poison = self.chi_extent[i].widen(pv.chi) + self.theta_extent[i].widen(pv.theta) + self.rho_extent[i].widen(pv.rho);
             self.chi_final[i] = chi_mean(pv.chi);
-            if p > 0 {
-                let tr = &mut self.theta_range[i];
-                for row in pv.theta.chunks_exact(p) {
-                    for (r, &x) in tr.iter_mut().zip(row) {
-                        widen(r, x);
-                        poison += x * 0.0;
-                    }
-                }
-            }
-            let rr = &mut self.rho_range[i];
-            if !rr.is_empty() {
-                for row in pv.rho.chunks_exact(rr.len()) {
-                    for (r, &x) in rr.iter_mut().zip(row) {
-                        widen(r, x);
-                        poison += x * 0.0;
-                    }
-                }
-            }
             if poison.is_nan() {
                 self.inside[i] = false;
             }
@@ -472,5 +512,49 @@ impl Recorder for MetricsRecorder {
 
     fn finish(&mut self) -> Result<(), RecordError> {
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Extent;
+
+    /// The extents, folded per column, give the ranges of a plain per-value min/max over every
+    /// step, and any NaN or ±∞ poisons the step it is in.
+    #[test]
+    fn extents_fold_into_the_ranges_of_a_plain_scan() {
+        let mut x = 0.37f64;
+        let mut next = move || {
+            x = (x * 997.0 + 0.123).fract();
+            (x - 0.5) * 40.0
+        };
+        for width in 1..=10 {
+            for rows in [0, 1, 3, 4, 7, 12, 13] {
+                let mut want = vec![(f64::INFINITY, f64::NEG_INFINITY); width];
+                let mut ext = Extent::new(rows * width);
+                for _step in 0..5 {
+                    let values: Vec<f64> = (0..rows * width).map(|_| next()).collect();
+                    for row in values.chunks_exact(width) {
+                        for (r, &v) in want.iter_mut().zip(row) {
+                            *r = (r.0.min(v), r.1.max(v));
+                        }
+                    }
+                    assert_eq!(ext.widen(&values), 0.0);
+                    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                        if let Some(last) = values.len().checked_sub(1) {
+                            let mut poisoned = values.clone();
+                            poisoned[last / 2] = bad;
+                            let mut other = Extent::new(rows * width);
+                            assert!(other.widen(&poisoned).is_nan(), "width {width}, {rows} rows, {bad}");
+                        }
+                    }
+                }
+                assert_eq!(ext.columns(width), want, "width {width}, {rows} rows");
+                let all = want
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| (a.0.min(r.0), a.1.max(r.1)));
+                assert_eq!(ext.range(), all);
+            }
+        }
     }
 }

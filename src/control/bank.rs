@@ -348,6 +348,8 @@ struct Compensator {
     phi: Vec<f64>,
     /// basis values of the failed actuators at t, row-major nf × nb
     fvals: Vec<f64>,
+    /// the projection box of each entry of a row's ρ (nf × nb, failed actuator major)
+    rho_box: Vec<(f64, f64)>,
     command: DVector<f64>,
     demand: DVector<f64>,
 }
@@ -535,17 +537,27 @@ impl Bank {
                 eta: vec![0.0; h * p],
                 phi: vec![0.0; h * nf],
                 fvals: vec![0.0; nf * nb],
+                rho_box: Vec::new(),
                 command: DVector::zeros(h),
                 demand: DVector::zeros(n),
                 pattern: pat,
             });
+        }
+        let boxes = EstimateBoxes::from_known(&config.theta_box, &config.rho_box);
+        for c in comps.iter_mut() {
+            c.rho_box = c
+                .pattern
+                .failed
+                .iter()
+                .flat_map(|&jf| boxes.rho[jf][..nb].iter().copied())
+                .collect();
         }
         let mut bank = Self {
             n,
             m,
             p,
             nb,
-            boxes: EstimateBoxes::from_known(&config.theta_box, &config.rho_box),
+            boxes,
             config,
             comps,
             allocation,
@@ -660,7 +672,7 @@ impl Bank {
         let gains = &self.gains;
         let rates = (dt * gc, dt * gt, dt * gr);
         for c in self.comps.iter_mut() {
-            with_robot_sizes!(n, p, _N, P => c.adapt_rows(Fixed::<P>, gains, rates, boxes, nb), _ => c.adapt_rows(p, gains, rates, boxes, nb));
+            with_robot_sizes!(n, p, _N, P => c.adapt_rows(Fixed::<P>, gains, rates, &boxes.theta, nb), _ => c.adapt_rows(p, gains, rates, &boxes.theta, nb));
         }
     }
 
@@ -936,33 +948,41 @@ impl Size for usize {
 /// Columns of S = [w₀ | Y | B_F] the row kernel keeps on the stack.
 const K_MAX: usize = 24;
 
+/// `x` clamped to the box `(lo, hi)`. A NaN stays NaN, so the loop's divergence check sees it.
+#[inline(always)]
+fn clamp(x: f64, (lo, hi): (f64, f64)) -> f64 {
+    x.clamp(lo, hi)
+}
+
 impl Compensator {
     /// One Euler step of the laws for every row, each followed by its clamp (the projection is
     /// elementwise, so this equals the update of every row followed by the clamp of every row).
     /// `rates` = (T_s γ_χ, T_s γ_θ, T_s γ_ρ); `gains[j]` = e_aᵀ b_j.
-    fn adapt_rows(&mut self, p: impl Size, gains: &[f64], rates: (f64, f64, f64), boxes: &EstimateBoxes, nb: usize) {
+    fn adapt_rows(&mut self, p: impl Size, gains: &[f64], rates: (f64, f64, f64), theta_box: &[(f64, f64)], nb: usize) {
         let p = p.get();
         let (rc, rt, rr) = rates;
         let nf = self.pattern.failed.len();
         let w = nf * nb;
-        let theta_box = &boxes.theta[..p];
+        let theta_box = &theta_box[..p];
+        let (rho_box, fvals) = (&self.rho_box[..w], &self.fvals[..w]);
         let (chi, theta, rho) = (self.chi.as_mut_slice(), self.theta.as_mut_slice(), self.rho.as_mut_slice());
         for (r, &j) in self.pattern.healthy.iter().enumerate() {
             let g = gains[j];
             if g == 0.0 {
                 continue;
             }
-            chi[r] = (chi[r] - rc * g * self.mu[r]).clamp(0.0, 1.0);
-            let (th, eta) = (&mut theta[r * p..(r + 1) * p], &self.eta[r * p..(r + 1) * p]);
-            for l in 0..p {
-                th[l] = (th[l] - rt * g * eta[l]).clamp(theta_box[l].0, theta_box[l].1);
+            chi[r] = clamp(chi[r] - rc * g * self.mu[r], (0.0, 1.0));
+            let (th, eta) = (&mut theta[r * p..][..p], &self.eta[r * p..][..p]);
+            for ((t, &e), &bx) in th.iter_mut().zip(eta).zip(theta_box) {
+                *t = clamp(*t - rt * g * e, bx);
             }
-            let rh = &mut rho[r * w..(r + 1) * w];
-            for (k, &jf) in self.pattern.failed.iter().enumerate() {
-                let step = rr * g * self.phi[r * nf + k];
-                for b in 0..nb {
-                    let (lo, hi) = boxes.rho[jf][b];
-                    rh[k * nb + b] = (rh[k * nb + b] - step * self.fvals[k * nb + b]).clamp(lo, hi);
+            if w > 0 {
+                let (rh, phi) = (&mut rho[r * w..][..w], &self.phi[r * nf..][..nf]);
+                for (k, &ph) in phi.iter().enumerate() {
+                    let step = rr * g * ph;
+                    for b in k * nb..(k + 1) * nb {
+                        rh[b] = clamp(rh[b] - step * fvals[b], rho_box[b]);
+                    }
                 }
             }
         }
@@ -996,50 +1016,53 @@ impl Compensator {
         let (n, p) = (n.get(), p.get());
         let h = self.command.len();
         let nf = self.pattern.failed.len();
-        let k = 1 + p + nf;
         let nb = self.fvals.len().checked_div(nf).unwrap_or(0);
+        let w = nf * nb;
+        // S = [w₀ | Y | B_F], column by column, on the stack (once per pattern)
         let mut s = [[0.0f64; CAP]; K_MAX];
         s[0][..n].copy_from_slice(sig.w0.as_slice());
         for (col, y) in s[1..1 + p].iter_mut().zip(sig.y.as_slice().chunks_exact(n)) {
             col[..n].copy_from_slice(y);
         }
-        for (col, b) in s[1 + p..k].iter_mut().zip(self.b_f.as_slice().chunks_exact(n)) {
+        for (col, b) in s[1 + p..1 + p + nf].iter_mut().zip(self.b_f.as_slice().chunks_exact(n)) {
             col[..n].copy_from_slice(b);
         }
-        let s = &s[..k];
+        let (w0, y, b_f) = (&s[0], &s[1..1 + p], &s[1 + p..1 + p + nf]);
         let map = self.map.map.as_slice();
-        let (theta, rho) = (self.theta.as_slice(), self.rho.as_slice());
-        let w = nf * nb;
+        let (theta, rho, fvals) = (self.theta.as_slice(), self.rho.as_slice(), self.fvals.as_slice());
         for r in 0..h {
             let mut a = [0.0f64; CAP];
             for i in 0..n {
                 a[i] = map[i * h + r];
             }
-            let mut out = [0.0f64; K_MAX];
-            for (o, col) in out.iter_mut().zip(s) {
+            // a_rᵀ col, summed in index order (the order the results are compared in)
+            let dot = |col: &[f64; CAP]| {
                 let mut acc = 0.0;
                 for i in 0..n {
                     acc += a[i] * col[i];
                 }
-                *o = acc;
-            }
-            let mu = out[0];
+                acc
+            };
+            let mu = dot(w0);
             self.mu[r] = mu;
             let mut u = self.chi[r] * mu + self.map.offset[r];
-            let (eta, th) = (&out[1..1 + p], &theta[r * p..(r + 1) * p]);
-            self.eta[r * p..(r + 1) * p].copy_from_slice(eta);
+            let (eta, th) = (&mut self.eta[r * p..(r + 1) * p], &theta[r * p..(r + 1) * p]);
             for l in 0..p {
-                u += eta[l] * th[l];
+                let e = dot(&y[l]);
+                eta[l] = e;
+                u += e * th[l];
             }
-            let rho_r = &rho[r * w..(r + 1) * w];
-            for kk in 0..nf {
-                let phi = -out[1 + p + kk];
-                self.phi[r * nf + kk] = phi;
-                let mut rf = 0.0;
-                for b in 0..nb {
-                    rf += rho_r[kk * nb + b] * self.fvals[kk * nb + b];
+            if nf > 0 {
+                let (phi, rho_r) = (&mut self.phi[r * nf..(r + 1) * nf], &rho[r * w..(r + 1) * w]);
+                for k in 0..nf {
+                    let ph = -dot(&b_f[k]);
+                    phi[k] = ph;
+                    let mut rf = 0.0;
+                    for b in 0..nb {
+                        rf += rho_r[k * nb + b] * fvals[k * nb + b];
+                    }
+                    u += rf * ph;
                 }
-                u += rf * phi;
             }
             self.command[r] = u;
         }

@@ -101,7 +101,16 @@ impl StepShape {
         self.check_finite(v)
     }
 
-    fn check_lengths(&self, v: &StepView<'_>) -> Result<(), StepFault> {
+    /// Checks that every slice of `v` has the run's size and that its time is finite.
+    pub fn check_lengths(&self, v: &StepView<'_>) -> Result<(), StepFault> {
+        if !v.t.is_finite() {
+            return Err(StepFault::NonFinite {
+                field: "`t`".into(),
+                value: v.t,
+                t: v.t,
+                step: v.step,
+            });
+        }
         let len = |field: &dyn Fn() -> String, got: usize, expected: usize| {
             if got == expected {
                 Ok(())
@@ -134,7 +143,9 @@ impl StepShape {
         Ok(())
     }
 
-    fn check_finite(&self, v: &StepView<'_>) -> Result<(), StepFault> {
+    /// Checks that every number of `v` (and each pattern's mean χ) is finite; `v` must have
+    /// passed [`StepShape::check_lengths`].
+    pub fn check_finite(&self, v: &StepView<'_>) -> Result<(), StepFault> {
         let fault = |field: String, value: f64| StepFault::NonFinite {
             field,
             value,

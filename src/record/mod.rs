@@ -9,7 +9,7 @@
 //!
 //! * [`FileRecorder`] (`session.rs`) is the life cycle every file recorder has: `begin` once,
 //!   steps, `finish` once; any error discards the output and makes every later call fail. It
-//!   checks the run once at `begin` and every step with [`StepShape`], decimates the steps
+//!   checks the run once at `begin` and each step with [`StepShape`] ([the checks](#the-checks)), decimates the steps
 //!   ([decimation](#decimation)) and keeps a copy of the last step seen, so that the final
 //!   step of the run is always written.
 //! * `file.rs` is the atomic output file: a temporary file next to the target, synced and
@@ -27,12 +27,16 @@
 //! step 0 (the first step seen), then each step at least N steps after the last one
 //! written. The final step of the run is always written too, even if it falls between.
 //!
-//! # One check per step
+//! # The checks
 //!
-//! Every step, written or skipped by decimation, is checked by [`StepShape::check`]: every
-//! slice has the size the run's [`RunInfo`] fixes, and every number is finite. A failure names
-//! the field and the time; a non-finite value in the simulation is a bug upstream, and no
-//! recorder ever writes a sentinel for one.
+//! Every step, written or skipped by decimation, is checked for its shape
+//! ([`StepShape::check_lengths`]: every slice has the size the run's [`RunInfo`] fixes, the
+//! time is finite); every step that is written (the final one too) is also checked for its
+//! values ([`StepShape::check_finite`]: every number is finite), before a byte of it is
+//! written. So no file ever holds a non-finite number. A failure names the field and the time;
+//! a non-finite value in the simulation is a bug upstream (the loop stops on one before it
+//! reaches a recorder, see [`crate::divergence`]), and no recorder ever writes a sentinel for
+//! one.
 
 pub mod csv;
 pub mod mcap;

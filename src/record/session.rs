@@ -150,7 +150,7 @@ impl<F: Format> Recorder for FileRecorder<F> {
     fn finish(&mut self) -> Result<(), RecordError> {
         match std::mem::replace(&mut self.state, State::Idle) {
             State::Open(open) => {
-                let result = (*open).finish().map(|()| State::Done);
+                let result = (*open).finish(&self.path).map(|()| State::Done);
                 self.settle(result)
             }
             other => {
@@ -185,13 +185,19 @@ impl<F: Format> Open<F> {
     }
 
     fn step(&mut self, view: &StepView<'_>, path: &Path) -> Result<(), RecordError> {
-        self.shape.check(view).map_err(|fault| RecordError::Step {
+        let fault = |fault| RecordError::Step {
             path: path.to_path_buf(),
             fault,
-        })?;
+        };
+        // Every step: the sizes and the time (what `observe` reads). The values of the steps
+        // that are written: scanning the ~30 000 numbers of a 299-pattern step on every
+        // skipped step cost more than the rest of the recorder (the loop itself stops on a
+        // non-finite value before publishing it; see `crate::divergence`).
+        self.shape.check_lengths(view).map_err(fault)?;
         self.format.observe(view);
         if self.decimator.take(view.step) {
             self.pending_valid = false;
+            self.shape.check_finite(view).map_err(fault)?;
             self.format.write(view)
         } else {
             self.pending.copy_from(view);
@@ -200,15 +206,22 @@ impl<F: Format> Open<F> {
         }
     }
 
-    fn finish(self) -> Result<(), RecordError> {
+    fn finish(self, path: &Path) -> Result<(), RecordError> {
         let Open {
             mut format,
+            shape,
             pending,
             pending_valid,
             ..
         } = self;
         if pending_valid {
-            pending.with_view(|view| format.write(view))?;
+            pending.with_view(|view| {
+                shape.check_finite(view).map_err(|fault| RecordError::Step {
+                    path: path.to_path_buf(),
+                    fault,
+                })?;
+                format.write(view)
+            })?;
         }
         format.finish()?.commit()
     }
@@ -398,20 +411,23 @@ mod tests {
 
     #[test]
     fn a_bad_step_fails_discards_the_output_and_kills_the_recorder() {
-        // step 7 is not on the recording grid: it is checked all the same
+        // record period 0.03 = every 3rd step: step 7 is not on the recording grid, so only
+        // its shape is checked (a size fault there fails); step 6 is written, so its values
+        // are checked too (a non-finite value fails)
         type Break = fn(&mut Fake);
-        let cases: [(&str, Break); 2] = [
-            ("non-finite", |f| f.output[1] = f64::NAN),
-            ("size", |f| _ = f.patterns[1].rho.pop()),
+        let cases: [(&str, u64, Break); 3] = [
+            ("non-finite", 6, |f| f.output[1] = f64::NAN),
+            ("non-finite time", 7, |f| f.t = f64::INFINITY),
+            ("size", 7, |f| _ = f.patterns[1].rho.pop()),
         ];
-        for (case, broken) in cases {
+        for (case, k, broken) in cases {
             let dir = TestDir::new();
             let info = info();
             for (name, mut rec, path) in file_recorders(dir.path(), 0.03) {
                 rec.begin(&info).unwrap();
-                feed(rec.as_mut(), &info, 0..7, |_| {});
+                feed(rec.as_mut(), &info, 0..k, |_| {});
                 assert_eq!(dir.entries().len(), 1, "{name}: the temporary file");
-                let mut bad = Fake::new(7, &info);
+                let mut bad = Fake::new(k, &info);
                 broken(&mut bad);
                 let err = bad.with_view(|v| rec.step(v)).unwrap_err();
                 assert!(
@@ -421,7 +437,7 @@ mod tests {
                 assert!(err.to_string().starts_with(&format!("{}: field `", path.display())), "{err}");
                 assert!(dir.entries().is_empty(), "{name}, {case}: left {:?}", dir.entries());
                 // the recorder stays dead
-                let again = Fake::new(8, &info).with_view(|v| rec.step(v)).unwrap_err().to_string();
+                let again = Fake::new(k + 1, &info).with_view(|v| rec.step(v)).unwrap_err().to_string();
                 assert!(again.contains("cannot record a step: the recording was aborted"), "{again}");
                 let err = rec.finish().unwrap_err().to_string();
                 assert!(
@@ -430,6 +446,36 @@ mod tests {
                 );
                 drop(rec);
                 assert!(dir.entries().is_empty(), "{name}, {case}: left {:?}", dir.entries());
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_final_step_fails_at_finish_and_a_skipped_one_never_reaches_the_file() {
+        // every 3rd step is written (0, 3, 6, …); step 8 is the last, kept for `finish`
+        for (nan_at, finish_fails) in [(8u64, true), (7, false)] {
+            let dir = TestDir::new();
+            let info = info();
+            for (name, mut rec, path) in file_recorders(dir.path(), 0.03) {
+                rec.begin(&info).unwrap();
+                feed(rec.as_mut(), &info, 0..9, |f| {
+                    if f.step == nan_at {
+                        f.output[0] = f64::NAN;
+                    }
+                });
+                let done = rec.finish();
+                if finish_fails {
+                    let err = done.unwrap_err();
+                    assert!(matches!(&err, RecordError::Step { path: p, .. } if *p == path), "{name}: {err}");
+                    assert!(dir.entries().is_empty(), "{name}: left {:?}", dir.entries());
+                } else {
+                    done.unwrap();
+                    if name != "mcap" {
+                        let text = std::fs::read_to_string(&path).unwrap();
+                        assert!(!text.contains("NaN"), "{name}");
+                    }
+                    std::fs::remove_file(&path).unwrap();
+                }
             }
         }
     }
