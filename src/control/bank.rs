@@ -649,9 +649,10 @@ impl Bank {
         }
         // Sum in bank order (not allocation order), so that with no bound active the QP total
         // is the fixed pinv bank's number for number.
+        let total = tau_c.as_mut_slice();
         for c in &self.comps {
-            for (r, &j) in c.pattern.healthy.iter().enumerate() {
-                tau_c[j] += c.command[r];
+            for (&j, &u) in c.pattern.healthy.iter().zip(c.command.as_slice()) {
+                total[j] += u;
             }
         }
         stats.allocation_ns = start.elapsed().as_nanos() as u64;
@@ -672,7 +673,15 @@ impl Bank {
         let gains = &self.gains;
         let rates = (dt * gc, dt * gt, dt * gr);
         for c in self.comps.iter_mut() {
-            with_robot_sizes!(n, p, _N, P => c.adapt_rows(Fixed::<P>, gains, rates, &boxes.theta, nb), _ => c.adapt_rows(p, gains, rates, &boxes.theta, nb));
+            let nf = c.pattern.failed.len();
+            // unrolled as the row kernel is (`Compensator::evaluate_rows`)
+            with_robot_sizes!(n, p, _N, P => match (nf, nb) {
+                (0, _) => c.adapt_rows(Fixed::<P>, Fixed::<0>, Fixed::<1>, gains, rates, &boxes.theta),
+                (1, 1) => c.adapt_rows(Fixed::<P>, Fixed::<1>, Fixed::<1>, gains, rates, &boxes.theta),
+                (2, 1) => c.adapt_rows(Fixed::<P>, Fixed::<2>, Fixed::<1>, gains, rates, &boxes.theta),
+                (3, 1) => c.adapt_rows(Fixed::<P>, Fixed::<3>, Fixed::<1>, gains, rates, &boxes.theta),
+                _ => c.adapt_rows(Fixed::<P>, nf, nb, gains, rates, &boxes.theta),
+            }, _ => c.adapt_rows(p, nf, nb, gains, rates, &boxes.theta));
         }
     }
 
@@ -698,11 +707,12 @@ impl Bank {
 /// Compensator `c` has allocated: its command is gone from the room, and it becomes its
 /// previous command.
 fn take_room(room: &mut Bounds, c: &Compensator, last_command: &mut DVector<f64>) {
-    for (r, &j) in c.pattern.healthy.iter().enumerate() {
-        room.lower[j] -= c.command[r];
-        room.upper[j] -= c.command[r];
-        last_command[r] = c.command[r];
+    let (lower, upper) = (room.lower.as_mut_slice(), room.upper.as_mut_slice());
+    for (&j, &u) in c.pattern.healthy.iter().zip(c.command.as_slice()) {
+        lower[j] -= u;
+        upper[j] -= u;
     }
+    last_command.copy_from(&c.command);
 }
 
 impl QpBank {
@@ -752,20 +762,22 @@ impl QpBank {
             c.evaluate_rows(sig);
             mul_columns(&c.b_h, c.command.as_slice(), c.demand.as_mut_slice());
             // The box of this compensator: its room, intersected with its rate box.
+            let (room_lo, room_hi, rate) = (self.room.lower.as_slice(), self.room.upper.as_slice(), self.rate.as_slice());
+            let (box_lo, box_hi) = (qp.bounds.lower.as_mut_slice(), qp.bounds.upper.as_mut_slice());
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
-                let (mut lo, mut hi) = (self.room.lower[j], self.room.upper[j]);
-                if self.rate[j].is_finite() {
+                let (mut lo, mut hi) = (room_lo[j], room_hi[j]);
+                if rate[j].is_finite() {
                     if self.first_step {
                         // no previous command: only the position limits bind (a finite stand-in
                         // keeps the box structure the allocator was built for)
                         lo = lo.max(-1e12);
                         hi = hi.min(1e12);
                     } else {
-                        (lo, hi) = limit_and_rate_box(lo, hi, last_command[r], self.rate[j] * rate_share, BoxPriority::Limits);
+                        (lo, hi) = limit_and_rate_box(lo, hi, last_command[r], rate[j] * rate_share, BoxPriority::Limits);
                     }
                 }
-                qp.bounds.lower[r] = lo;
-                qp.bounds.upper[r] = hi;
+                box_lo[r] = lo;
+                box_hi[r] = hi;
             }
             stats.qp_solves += 1;
             // Interior shortcut (exact): with u_p = 0 the unconstrained minimizer of the QP is
@@ -775,25 +787,27 @@ impl QpBank {
             // n = τ_unc − u₀. `--solver clarabel` never takes it.
             if self.interior_shortcut {
                 residual_of_map(&c.map.map, c.demand.as_slice(), c.command.as_slice(), null.as_mut_slice());
-                let inside = (0..null.len()).all(|r| {
-                    let u0 = c.command[r] - null[r];
-                    u0 >= qp.bounds.lower[r] && u0 <= qp.bounds.upper[r]
+                let (cmd, nul) = (c.command.as_mut_slice(), null.as_slice());
+                let (box_lo, box_hi) = (qp.bounds.lower.as_slice(), qp.bounds.upper.as_slice());
+                let inside = (0..nul.len()).all(|r| {
+                    let u0 = cmd[r] - nul[r];
+                    u0 >= box_lo[r] && u0 <= box_hi[r]
                 });
                 if inside {
                     let mut alpha = 1.0f64;
-                    for r in 0..null.len() {
-                        let (u0, nr) = (c.command[r] - null[r], null[r]);
+                    for r in 0..nul.len() {
+                        let (u0, nr) = (cmd[r] - nul[r], nul[r]);
                         if nr > 0.0 {
-                            alpha = alpha.min((qp.bounds.upper[r] - u0) / nr);
+                            alpha = alpha.min((box_hi[r] - u0) / nr);
                         } else if nr < 0.0 {
-                            alpha = alpha.min((qp.bounds.lower[r] - u0) / nr);
+                            alpha = alpha.min((box_lo[r] - u0) / nr);
                         }
                     }
                     // α = 1: the command is τ_unc itself, bit for bit (the fixed pinv bank's)
                     if alpha < 1.0 {
                         let alpha = alpha.max(0.0);
-                        for r in 0..null.len() {
-                            c.command[r] -= (1.0 - alpha) * null[r];
+                        for r in 0..nul.len() {
+                            cmd[r] -= (1.0 - alpha) * nul[r];
                         }
                     }
                     take_room(&mut self.room, c, last_command);
@@ -958,10 +972,9 @@ impl Compensator {
     /// One Euler step of the laws for every row, each followed by its clamp (the projection is
     /// elementwise, so this equals the update of every row followed by the clamp of every row).
     /// `rates` = (T_s γ_χ, T_s γ_θ, T_s γ_ρ); `gains[j]` = e_aᵀ b_j.
-    fn adapt_rows(&mut self, p: impl Size, gains: &[f64], rates: (f64, f64, f64), theta_box: &[(f64, f64)], nb: usize) {
-        let p = p.get();
+    fn adapt_rows(&mut self, p: impl Size, nf: impl Size, nb: impl Size, gains: &[f64], rates: (f64, f64, f64), theta_box: &[(f64, f64)]) {
+        let (p, nf, nb) = (p.get(), nf.get(), nb.get());
         let (rc, rt, rr) = rates;
-        let nf = self.pattern.failed.len();
         let w = nf * nb;
         let theta_box = &theta_box[..p];
         let (rho_box, fvals) = (&self.rho_box[..w], &self.fvals[..w]);
@@ -990,12 +1003,14 @@ impl Compensator {
 
     /// This pattern's columns of B and the basis values of its failed actuators at t.
     fn load_signals(&mut self, sig: &FamilySignals, basis: &[Vec<Basis>], t: f64) {
-        for (r, &j) in self.pattern.healthy.iter().enumerate() {
-            self.b_h.set_column(r, &sig.b.column(j));
+        let n = sig.b.nrows();
+        let b = sig.b.as_slice();
+        for (col, &j) in self.b_h.as_mut_slice().chunks_exact_mut(n).zip(&self.pattern.healthy) {
+            col.copy_from_slice(&b[j * n..(j + 1) * n]);
         }
         let nb = basis.first().map_or(0, |b| b.len());
         for (k, &j) in self.pattern.failed.iter().enumerate() {
-            self.b_f.set_column(k, &sig.b.column(j));
+            self.b_f.as_mut_slice()[k * n..(k + 1) * n].copy_from_slice(&b[j * n..(j + 1) * n]);
             for (bi, f) in basis[j].iter().enumerate() {
                 self.fvals[k * nb + bi] = f.eval(t);
             }
@@ -1008,15 +1023,24 @@ impl Compensator {
     fn evaluate_rows(&mut self, sig: &FamilySignals) {
         // (sizes checked in `Bank::new`: n ≤ MAX_N, 1 + p + |F| ≤ K_MAX)
         let (n, p) = (sig.w0.len(), self.theta.nrows());
-        with_robot_sizes!(n, p, N, P => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>), _ => self.evaluate_rows_with::<{ afc_allocation::MAX_N }>(sig, n, p))
-    }
-
-    /// `CAP` ≥ n: the stack arrays' length (n itself for the robot sizes).
-    fn evaluate_rows_with<const CAP: usize>(&mut self, sig: &FamilySignals, n: impl Size, p: impl Size) {
-        let (n, p) = (n.get(), p.get());
-        let h = self.command.len();
         let nf = self.pattern.failed.len();
         let nb = self.fvals.len().checked_div(nf).unwrap_or(0);
+        // the robot sizes, and up to three failed actuators with one basis function (complete
+        // and stuck failures) unrolled; every other size through the same code at run time
+        with_robot_sizes!(n, p, N, P => match (nf, nb) {
+            (0, _) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<0>, Fixed::<1>),
+            (1, 1) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<1>, Fixed::<1>),
+            (2, 1) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<2>, Fixed::<1>),
+            (3, 1) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<3>, Fixed::<1>),
+            _ => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, nf, nb),
+        }, _ => self.evaluate_rows_with::<{ afc_allocation::MAX_N }>(sig, n, p, nf, nb))
+    }
+
+    /// `CAP` ≥ n: the stack arrays' length (n itself for the robot sizes); `nf` = |F|, `nb` the
+    /// basis length.
+    fn evaluate_rows_with<const CAP: usize>(&mut self, sig: &FamilySignals, n: impl Size, p: impl Size, nf: impl Size, nb: impl Size) {
+        let (n, p, nf, nb) = (n.get(), p.get(), nf.get(), nb.get());
+        let h = self.command.len();
         let w = nf * nb;
         // S = [w₀ | Y | B_F], column by column, on the stack (once per pattern)
         let mut s = [[0.0f64; CAP]; K_MAX];
