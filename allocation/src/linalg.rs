@@ -80,10 +80,9 @@ pub fn weighted_pinv_into(b: &DMatrix<f64>, w: &DVector<f64>, free: &[bool], reg
         let Some(f) = free_gram(cols, |j| 1.0 / w[j], |j| free[j], reg).factor() else {
             return false;
         };
-        let g_inv = f.inverse();
         let out = a.as_mut_slice();
         for (j, bj) in cols.iter().enumerate() {
-            let row = if free[j] { map_row(&g_inv, bj, 1.0 / w[j]) } else { [0.0; N] };
+            let row = if free[j] { map_row(&f, bj, 1.0 / w[j]) } else { [0.0; N] };
             for c in 0..N {
                 out[c * h + j] = row[c];
             }

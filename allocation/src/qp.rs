@@ -681,7 +681,6 @@ impl QpAllocator {
         }
         let lam = f.solve(&r);
         sol.force_multiplier.copy_from_slice(&lam);
-        let g_inv = f.inverse();
         let map = self.local.map.as_mut_slice();
         let offset = self.local.offset.as_mut_slice();
         let mut resid = d;
@@ -691,7 +690,7 @@ impl QpAllocator {
             let bl = dot(b, &lam);
             if free(j) {
                 // u_Fr = u_p + A_Fr r ; offset_Fr = u_p − A_Fr (d − r)
-                let a = map_row(&g_inv, b, self.inv_weights[j]);
+                let a = map_row(&f, b, self.inv_weights[j]);
                 for c in 0..N {
                     map[c * h + j] = a[c];
                 }

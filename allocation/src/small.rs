@@ -165,22 +165,6 @@ impl<const N: usize> Chol<N> {
         }
         out
     }
-
-    /// `G⁻¹` (symmetric), column by column from the factor: one product per row of a map
-    /// instead of one solve.
-    #[inline(always)]
-    pub fn inverse(&self) -> [[f64; N]; N] {
-        let mut inv = [[0.0; N]; N];
-        for c in 0..N {
-            let mut e = [0.0; N];
-            e[c] = 1.0;
-            let col = self.solve(&e);
-            for r in 0..N {
-                inv[r][c] = col[r];
-            }
-        }
-        inv
-    }
 }
 
 #[inline(always)]
@@ -202,16 +186,12 @@ pub(crate) fn free_gram<const N: usize>(
 
 /// Row `j` of the weighted pseudo-inverse map, `G⁻¹ b_j / w_j` (`inv_w = 1.0 / w_j`).
 #[inline(always)]
-pub(crate) fn map_row<const N: usize>(g_inv: &[[f64; N]; N], b: &[f64; N], inv_w: f64) -> [f64; N] {
+pub(crate) fn map_row<const N: usize>(f: &Chol<N>, b: &[f64; N], inv_w: f64) -> [f64; N] {
     let mut x = *b;
     for v in x.iter_mut() {
         *v *= inv_w;
     }
-    let mut out = [0.0; N];
-    for (o, row) in out.iter_mut().zip(g_inv) {
-        *o = dot(row, &x);
-    }
-    out
+    f.solve(&x)
 }
 
 #[inline(always)]
