@@ -242,6 +242,11 @@ fn bench_step(c: &mut Criterion) {
 fn bench_step_case(c: &mut Criterion, case: &Case) {
     let label = if case.scenario == SCENARIO { "ch6" } else { case.scenario };
     let mut group = c.benchmark_group(format!("step/{label}"));
+    if case.scenario != SCENARIO {
+        // a 299-pattern step with Clarabel on every saturated solve takes ≈ 10 ms: 20 samples
+        // keep the group within a few minutes
+        group.sample_size(20);
+    }
     for &(name, ov) in case.modes {
         let mut fx = step_fixture(&format!("step/{label}/{name}"), case, ov);
         let mut k = 0u64;
