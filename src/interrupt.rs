@@ -13,7 +13,10 @@
 //!   stop all their runs, since they share the flag.
 //! * the **second** signal removes every temporary output file this process has open
 //!   ([`crate::record::remove_temp_files`]) and exits with code 130 at once, without waiting
-//!   for the recorders.
+//!   for the recorders. The same signal again within [`REPEAT_WINDOW`] of the first is the same
+//!   request, not a second one: GNU `timeout` sends its signal to the command and then to the
+//!   command's process group, so the command receives it twice, microseconds apart (and
+//!   whether the two merge into one pending signal depends on scheduling).
 //!
 //! SIGTERM is treated like SIGINT (also exit code 130), so `timeout` and process managers get
 //! the same graceful stop.
@@ -24,6 +27,9 @@
 //! [`SimError::Interrupted`]: crate::sim::SimError::Interrupted
 
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A repeat of the first signal within this time is taken as the same request.
+pub const REPEAT_WINDOW: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// The exit code of an interrupted run (128 + SIGINT).
 pub const EXIT_CODE: u8 = 130;
@@ -52,8 +58,15 @@ pub fn install() -> std::io::Result<()> {
     use signal_hook::iterator::Signals;
     let mut signals = Signals::new([SIGINT, SIGTERM])?;
     std::thread::Builder::new().name("afc-signals".into()).spawn(move || {
+        let mut first: Option<(i32, std::time::Instant)> = None;
         for signal in signals.forever() {
             let name = if signal == SIGTERM { "SIGTERM" } else { "SIGINT" };
+            if let Some((s, at)) = first {
+                if s == signal && at.elapsed() < REPEAT_WINDOW {
+                    continue;
+                }
+            }
+            first.get_or_insert((signal, std::time::Instant::now()));
             if REQUESTED.swap(true, Ordering::SeqCst) {
                 let removed = crate::record::remove_temp_files();
                 eprintln!("afc: second {name}: exiting at once (removed {removed} temporary file(s))");

@@ -64,10 +64,10 @@
 //! # No NaN, no Infinity
 //!
 //! JSON cannot hold non-finite numbers (serde_json would write `null`, which breaks the
-//! `"number"` schema). Every step reaches this format through the per-step check
-//! ([`StepShape::check`](super::StepShape::check)), so a non-finite value anywhere in a step
-//! (written or skipped by decimation) fails [`Recorder::step`] and discards the output. Values
-//! are never replaced by sentinels.
+//! `"number"` schema). Every step this format writes has passed the value check
+//! ([`StepShape::check_finite`](super::StepShape::check_finite)), so a non-finite value anywhere
+//! in a written step fails [`Recorder::step`] (or `finish`, for the pending final step) and
+//! discards the output. Values are never replaced by sentinels.
 //!
 //! [`Recorder::step`]: super::Recorder::step
 //! [`Recorder::finish`]: super::Recorder::finish

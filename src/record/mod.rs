@@ -180,7 +180,7 @@ pub enum RecordError {
     /// the run, as `begin` sees it, does not suit the recorder
     #[error("{}: {problem}", .path.display())]
     Run { path: PathBuf, problem: RunProblem },
-    /// a step failed the per-step check ([`StepShape::check`])
+    /// a step failed its shape check or, when written, its value check ([`StepShape`])
     #[error("{}: {fault}", .path.display())]
     Step { path: PathBuf, fault: StepFault },
     #[error("{}: simulation time t = {t} s cannot be an MCAP log time (ns from 0)", .path.display())]

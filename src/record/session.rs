@@ -1,7 +1,8 @@
 //! The life cycle every file recorder shares, generic over its [`Format`]: `begin` checks the
-//! run and opens the [`OutputFile`], each step is checked ([`StepShape::check`]) and either
-//! written (when decimation says it is due) or kept as the pending final step, and `finish`
-//! writes the pending step, lets the format complete its output and commits the file. Any
+//! run and opens the [`OutputFile`], each step's shape is checked
+//! ([`StepShape::check_lengths`]) and the step either written, after its values are checked
+//! ([`StepShape::check_finite`]), when decimation says it is due, or kept as the pending final
+//! step, and `finish` checks and writes the pending step, lets the format complete its output and commits the file. Any
 //! error discards the output (dropping the format drops its file, which removes the temporary
 //! file) and makes every later call fail.
 
