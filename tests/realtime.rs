@@ -178,3 +178,43 @@ fn qp_steps_with_active_limits_allocate_only_inside_clarabel() {
         "auto: {d} allocations in 2000 steps ({solves} Clarabel solves, {at_limit} steps at a limit)"
     );
 }
+
+/// The helicopter's banks: 299 patterns of up to three failed joints (`ch8_full_bank_limited`,
+/// the unrolled kernels for |F| = 1, 2, 3) and 42 of up to three failed legs, six joints
+/// (`ch8_leg_units`, the run-time-size kernels), with the failure at 0.1 s: (extra allocations,
+/// extra steps with a row at a bound) of 100 more steps after it.
+fn ch8_per_step_allocations(name: &str, mode: AllocationMode) -> (i64, i64) {
+    let run = |duration: &str| {
+        let mut edits = vec![("start = 50.0", "start = 0.1"); 3];
+        edits.push(("time = 50.0", "time = 0.1"));
+        edits.push(("duration = 200.0", duration));
+        let mut built = scenario(name, &edits)
+            .build(Overrides {
+                allocation: Some(mode),
+                solver: None,
+            })
+            .unwrap();
+        let mut bounded = BoundedSteps(0);
+        let before = allocations();
+        built.simulation.run(&built.info, &mut [&mut built.metrics, &mut bounded]).unwrap();
+        (allocations() as i64 - before as i64, bounded.0)
+    };
+    let (short, long) = (run("duration = 0.2"), run("duration = 0.3"));
+    (long.0 - short.0, long.1 - short.1)
+}
+
+#[test]
+fn ch8_bank_steps_do_not_allocate() {
+    for name in ["ch8_full_bank_limited", "ch8_leg_units"] {
+        for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
+            let (d, at_limit) = ch8_per_step_allocations(name, mode);
+            assert_eq!(d, 0, "{name}, {mode:?}: 100 extra steps made {d} allocations");
+            if name == "ch8_full_bank_limited" && mode == AllocationMode::Qp {
+                assert!(
+                    at_limit > 50,
+                    "the window must press joints against their limits ({at_limit} steps)"
+                );
+            }
+        }
+    }
+}
