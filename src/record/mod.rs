@@ -9,9 +9,9 @@
 //!
 //! * [`FileRecorder`] (`session.rs`) is the life cycle every file recorder has: `begin` once,
 //!   steps, `finish` once; any error discards the output and makes every later call fail. It
-//!   checks the run once at `begin` and each step with [`StepShape`] ([the checks](#the-checks)), decimates the steps
-//!   ([decimation](#decimation)) and keeps a copy of the last step seen, so that the final
-//!   step of the run is always written.
+//!   checks the run once at `begin` and each step with [`StepShape`] ([the
+//!   checks](#the-checks)), decimates the steps ([decimation](#decimation)) and keeps a copy of
+//!   the last step seen, so that the final step of the run is always written.
 //! * `file.rs` is the atomic output file: a temporary file next to the target, synced and
 //!   renamed onto it by a successful `finish` (the directory synced too); on any error, and
 //!   when the recorder is dropped unfinished, the temporary file is removed. A half-written

@@ -1,10 +1,10 @@
 //! The life cycle every file recorder shares, generic over its [`Format`]: `begin` checks the
-//! run and opens the [`OutputFile`], each step's shape is checked
-//! ([`StepShape::check_lengths`]) and the step either written, after its values are checked
+//! run and opens the [`OutputFile`]; each step's shape is checked
+//! ([`StepShape::check_lengths`]), and the step is either written, after its values are checked
 //! ([`StepShape::check_finite`]), when decimation says it is due, or kept as the pending final
-//! step, and `finish` checks and writes the pending step, lets the format complete its output and commits the file. Any
-//! error discards the output (dropping the format drops its file, which removes the temporary
-//! file) and makes every later call fail.
+//! step; `finish` checks and writes the pending step, lets the format complete its output and
+//! commits the file. Any error discards the output (dropping the format drops its file, which
+//! removes the temporary file) and makes every later call fail.
 
 use std::path::{Path, PathBuf};
 
