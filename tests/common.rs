@@ -94,3 +94,20 @@ pub fn assert_converges_to_the_end(s: &afc::metrics::Summary) {
         );
     }
 }
+
+/// The limit-aware check on a run pair: the QP loses at most 1 % of the generalized force the
+/// fixed bank loses to clipping (or below 1e-6), and tracks no worse (whole-run RMS).
+pub fn assert_qp_loses_nothing_and_tracks_no_worse(what: &str, fixed: &afc::metrics::Summary, qp: &afc::metrics::Summary) {
+    assert!(
+        qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
+        "{what}: QP lost {} vs fixed {}",
+        qp.force_error_rms,
+        fixed.force_error_rms
+    );
+    assert!(
+        qp.tracking.rms <= fixed.tracking.rms,
+        "{what}: QP rms {} > fixed {}",
+        qp.tracking.rms,
+        fixed.tracking.rms
+    );
+}

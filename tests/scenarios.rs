@@ -3,7 +3,7 @@
 //! estimate stays in its box, the square-wave bases beat the constant basis, and under limits
 //! the QP keeps the command inside them and tracks at least as well as the fixed bank.
 
-use crate::common::{assert_converges_to_the_end, run, scenario};
+use crate::common::{assert_converges_to_the_end, assert_qp_loses_nothing_and_tracks_no_worse, run, scenario};
 use afc::scenario::{AllocationMode, Overrides};
 
 #[test]
@@ -88,18 +88,7 @@ fn limited_scenarios_qp_stays_inside_the_limits_and_tracks_no_worse() {
             fixed.saturation_fraction > 0.0 && fixed.force_error_rms > 1e-3,
             "{name}: the limits must make the fixed bank saturate"
         );
-        assert!(
-            qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
-            "{name}: QP lost {} vs fixed {}",
-            qp.force_error_rms,
-            fixed.force_error_rms
-        );
-        assert!(
-            qp.tracking.rms <= fixed.tracking.rms,
-            "{name}: QP rms {} > fixed {}",
-            qp.tracking.rms,
-            fixed.tracking.rms
-        );
+        assert_qp_loses_nothing_and_tracks_no_worse(name, &fixed, &qp);
         assert!(qp.limit_fraction > 0.0, "{name}: the QP should use the limits, not avoid them");
         assert_converges_to_the_end(&qp);
         assert!(fixed.estimates_inside_boxes);

@@ -2,7 +2,7 @@
 //! the tuned two-failure run, the limit-aware variants and the full bank of 42 patterns; and
 //! no heap allocation per control step with 42 compensators.
 
-use crate::common::{assert_converges, run, run_summary, scenario};
+use crate::common::{assert_converges, assert_qp_loses_nothing_and_tracks_no_worse, run, run_summary, scenario};
 use afc::scenario::{AllocationMode, Overrides, Scenario};
 
 #[test]
@@ -46,18 +46,7 @@ fn ch5_limited_qp_stays_inside_the_limits_and_tracks_no_worse() {
             fixed.saturation_fraction > 0.0 && fixed.force_error_rms > 1e-3,
             "{name}: the limits must make the fixed bank saturate"
         );
-        assert!(
-            qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
-            "{name}: QP lost {} vs fixed {}",
-            qp.force_error_rms,
-            fixed.force_error_rms
-        );
-        assert!(
-            qp.tracking.rms <= fixed.tracking.rms,
-            "{name}: QP rms {} > fixed {}",
-            qp.tracking.rms,
-            fixed.tracking.rms
-        );
+        assert_qp_loses_nothing_and_tracks_no_worse(name, &fixed, &qp);
         assert_converges(&qp);
         assert!(fixed.estimates_inside_boxes);
     }

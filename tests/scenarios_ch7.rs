@@ -4,7 +4,7 @@
 //! tracks at least as well as the fixed bank, which clips; a chain driven into its singularity
 //! stops the run with the time, the chain and the state.
 
-use crate::common::{assert_converges_to_the_end, overrides, run, scenario};
+use crate::common::{assert_converges_to_the_end, assert_qp_loses_nothing_and_tracks_no_worse, overrides, run, scenario};
 use afc::scenario::AllocationMode;
 
 #[test]
@@ -50,18 +50,7 @@ fn ch7_limited_qp_stays_inside_the_limits_and_tracks_no_worse() {
         fixed.saturation_fraction > 0.0 && fixed.force_error_rms > 1e-3,
         "the limits must make the fixed bank saturate"
     );
-    assert!(
-        qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
-        "QP lost {} vs fixed {}",
-        qp.force_error_rms,
-        fixed.force_error_rms
-    );
-    assert!(
-        qp.tracking.rms <= fixed.tracking.rms,
-        "QP rms {} > fixed {}",
-        qp.tracking.rms,
-        fixed.tracking.rms
-    );
+    assert_qp_loses_nothing_and_tracks_no_worse(name, &fixed, &qp);
     assert!(qp.limit_fraction > 0.0, "the QP should use the limits, not avoid them");
     assert_converges_to_the_end(&qp);
     assert!(fixed.estimates_inside_boxes);

@@ -5,7 +5,7 @@
 //! a shortened window, where the fixed bank clips only after the failure and the QP tracks no
 //! worse), and `[[parameter_change]]` changes the plant at its time and only then.
 
-use crate::common::{assert_converges, scenario};
+use crate::common::{assert_converges, assert_qp_loses_nothing_and_tracks_no_worse, scenario};
 use afc::metrics::Summary;
 use afc::record::{RecordError, Recorder, RunInfo, StepView};
 use afc::scenario::{AllocationMode, Overrides};
@@ -96,18 +96,7 @@ fn ch8_limited_the_fixed_bank_clips_and_the_qp_stays_inside() {
         fixed.saturation_fraction,
         fixed.force_error_rms
     );
-    assert!(
-        qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
-        "QP lost {} vs fixed {}",
-        qp.force_error_rms,
-        fixed.force_error_rms
-    );
-    assert!(
-        qp.tracking.rms <= fixed.tracking.rms,
-        "QP rms {} > fixed {}",
-        qp.tracking.rms,
-        fixed.tracking.rms
-    );
+    assert_qp_loses_nothing_and_tracks_no_worse("ch8_concurrent_failure_limited", &fixed, &qp);
     assert!(qp.limit_fraction > 0.5, "the QP should use the limits, not avoid them");
     assert_converges(&qp);
     assert_body_on_reference(&e, 70.0);
@@ -138,12 +127,6 @@ fn ch8_full_bank_limited_the_qp_loses_nothing_and_tracks_no_worse() {
         fixed.segments[0].saturation_fraction
     );
     assert!(fixed.segments[1].saturation_fraction > 0.9 && fixed.force_error_rms > 100.0);
-    assert!(
-        qp.force_error_rms <= 0.01 * fixed.force_error_rms || qp.force_error_rms < 1e-6,
-        "QP lost {} vs fixed {}",
-        qp.force_error_rms,
-        fixed.force_error_rms
-    );
     assert_eq!(qp.saturation_fraction, 0.0);
     for (f, q) in fixed.segments.iter().zip(&qp.segments) {
         assert!(
@@ -155,12 +138,7 @@ fn ch8_full_bank_limited_the_qp_loses_nothing_and_tracks_no_worse() {
             f.rms
         );
     }
-    assert!(
-        qp.tracking.rms <= fixed.tracking.rms,
-        "QP rms {} > fixed {}",
-        qp.tracking.rms,
-        fixed.tracking.rms
-    );
+    assert_qp_loses_nothing_and_tracks_no_worse("ch8_full_bank_limited", &fixed, &qp);
     assert!(qp.estimates_inside_boxes && fixed.estimates_inside_boxes);
 }
 
