@@ -390,6 +390,9 @@ impl Simulation {
     /// The first estimate of any compensator that is not finite (the boxes hold every finite
     /// one: the laws project onto them).
     fn non_finite_estimate(&self, t: f64) -> Option<Divergence> {
+        if self.bank.estimates_finite() {
+            return None;
+        }
         for i in 0..self.bank.len() {
             let v = self.bank.view(i);
             for (kind, values) in [

@@ -33,7 +33,8 @@ fn build(sc: &Scenario, mode: AllocationMode) -> afc::scenario::Built {
 /// where τ is the command on healthy actuators and the failure value on failed ones.
 #[test]
 fn nominal_estimates_deliver_the_desired_force() {
-    for name in ["ch6_lock_in_place", "ch4_lock_in_place"] {
+    // (ch8_full_bank: the pinv rows evaluated without forming the map, for 0–3 failed joints)
+    for name in ["ch6_lock_in_place", "ch4_lock_in_place", "ch8_full_bank"] {
         for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
             let sc = scenario(name, &[]);
             let mut built = build(&sc, mode);
@@ -67,6 +68,23 @@ fn nominal_estimates_deliver_the_desired_force() {
             }
         }
     }
+}
+
+/// The bank's one-pass finiteness check: true for finite estimates, false once θ is NaN.
+#[test]
+fn estimates_finite_sees_a_nan() {
+    let sc = scenario("ch8_full_bank", &[]);
+    let mut built = build(&sc, AllocationMode::Fixed);
+    let bank = &mut built.simulation.bank;
+    assert!(bank.estimates_finite());
+    let (_, m, p, nb) = bank.dims();
+    let rho_star = vec![vec![1.0; nb]; m];
+    let mut theta_star = vec![100.0; p];
+    bank.set_nominal_estimates(298, &theta_star, &rho_star);
+    assert!(bank.estimates_finite());
+    theta_star[p - 1] = f64::NAN;
+    bank.set_nominal_estimates(298, &theta_star, &rho_star);
+    assert!(!bank.estimates_finite());
 }
 
 /// Captures the trajectory of a run.

@@ -1,7 +1,7 @@
 //! Small dense kernels that work in caller-provided storage, so the control loop never
 //! allocates. Matrices here are robot-sized (n ≤ 6, h ≤ 12).
 
-use crate::small::{columns, free_gram, map_row, with_small_n};
+use crate::small::{columns, free_gram, map_row, with_small_n, Chol};
 use nalgebra::{DMatrix, DVector};
 
 /// A pivot below `RANK_TOL` times the largest diagonal entry counts as zero (rank deficiency).
@@ -89,6 +89,31 @@ pub fn weighted_pinv_into(b: &DMatrix<f64>, w: &DVector<f64>, free: &[bool], reg
         }
         true
     }, _ => weighted_pinv_dyn(b, w, free, reg, g, a))
+}
+
+/// The factored weighted Gram matrix `G = B W⁻¹ Bᵀ = Σ_j b_j b_jᵀ / w_j` of `N × h` columns `B`,
+/// for callers that need the pseudo-inverse map `A = W⁻¹Bᵀ G⁻¹` only applied to a few vectors:
+/// `A s = W⁻¹ Bᵀ (G⁻¹ s)`, so row j of `A S` is `b_jᵀ (G⁻¹ S) / w_j` and `A` itself is never
+/// formed. The Gram matrix, its factor and the rank rule are those of [`weighted_pinv_into`]
+/// (the same accumulation order, the same diagonally pivoted Cholesky), so both agree on which
+/// `B` are rank deficient.
+#[derive(Clone, Copy, Debug)]
+pub struct GramFactor<const N: usize>(Chol<N>);
+
+impl<const N: usize> GramFactor<N> {
+    /// Factors `G` of the columns `cols` with `inv_w[j] = 1 / w_j`; `None` when `G` is
+    /// numerically singular (a pivot at or below `1e-10` of the largest diagonal entry).
+    #[inline(always)]
+    pub fn of_columns(cols: &[[f64; N]], inv_w: &[f64]) -> Option<Self> {
+        debug_assert_eq!(cols.len(), inv_w.len());
+        free_gram(cols, |j| inv_w[j], |_| true, 0.0).factor().map(GramFactor)
+    }
+
+    /// `G⁻¹ s`.
+    #[inline(always)]
+    pub fn solve(&self, s: &[f64; N]) -> [f64; N] {
+        self.0.solve(s)
+    }
 }
 
 fn weighted_pinv_dyn(b: &DMatrix<f64>, w: &DVector<f64>, free: &[bool], reg: f64, g: &mut DMatrix<f64>, a: &mut DMatrix<f64>) -> bool {

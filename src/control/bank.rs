@@ -75,7 +75,8 @@ use super::AllocationMode;
 use super::{FamilySignals, Pattern};
 use crate::failures::Basis;
 use afc_allocation::{
-    limit_and_rate_box, AllocError, Bounds, BoxPriority, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, RowState, SolvePath,
+    limit_and_rate_box, AllocError, Bounds, BoxPriority, FixedAllocator, FixedRule, GramFactor, LocalMap, QpAllocator, QpSettings,
+    RowState, SolvePath,
 };
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
@@ -339,6 +340,10 @@ struct Compensator {
     rho: DMatrix<f64>,
     b_h: DMatrix<f64>,
     b_f: DMatrix<f64>,
+    /// 1 / w of each healthy row when the pattern's (unconstrained) map is the W-weighted
+    /// pseudo-inverse, so the rows can be evaluated without forming it
+    /// ([`Compensator::evaluate_pinv_rows`]); empty for the `select` and `share` rules
+    inv_w: Vec<f64>,
     map: LocalMap,
     /// μ_ij (h)
     mu: Vec<f64>,
@@ -419,6 +424,13 @@ impl Bank {
         }
         if config.theta_box.len() != p || config.theta_init.len() != p {
             return Err(config_error("theta box and initial theta", format!("{p} entries")));
+        }
+        let is_interval = |&(lo, hi): &(f64, f64)| lo <= hi && lo.is_finite() && hi.is_finite();
+        if !config.theta_box.iter().all(is_interval) || !config.rho_box.iter().flatten().all(is_interval) {
+            return Err(config_error(
+                "theta box and rho box",
+                "finite intervals [lo, hi] with lo ≤ hi".into(),
+            ));
         }
         if n > afc_allocation::MAX_N {
             return Err(config_error(
@@ -517,6 +529,18 @@ impl Bank {
                 }))
             }
         };
+        // W of each pattern whose (unconstrained) map is the weighted pseudo-inverse
+        let pinv_weights: Vec<Vec<f64>> = patterns
+            .iter()
+            .enumerate()
+            .map(|(i, pat)| {
+                let weights = match &setup {
+                    AllocationSetup::Fixed { rules, weights } => matches!(rules[i], FixedRuleSpec::Pinv).then_some(weights),
+                    AllocationSetup::Qp { weights, .. } => Some(weights),
+                };
+                weights.map_or_else(Vec::new, |w| pat.healthy.iter().map(|&j| w[j]).collect())
+            })
+            .collect();
         let mut comps = Vec::with_capacity(patterns.len());
         for (i, pat) in patterns.into_iter().enumerate() {
             let h = pat.healthy.len();
@@ -532,6 +556,7 @@ impl Bank {
                 rho: DMatrix::from_element(nf * nb, h, config.rho_init),
                 b_h: DMatrix::zeros(n, h),
                 b_f: DMatrix::zeros(n, nf),
+                inv_w: pinv_weights[i].iter().map(|w| 1.0 / w).collect(),
                 map: LocalMap::zeros(h, n),
                 mu: vec![0.0; h],
                 eta: vec![0.0; h * p],
@@ -601,6 +626,28 @@ impl Bank {
         }
     }
 
+    /// Whether every estimate (χ, θ, ρ of every compensator) is finite: one branch-free pass
+    /// (`x · 0` is 0 for a finite x and NaN otherwise), so a loop can check every step and
+    /// look for the culprit only when there is one.
+    pub fn estimates_finite(&self) -> bool {
+        fn poison(values: &[f64]) -> f64 {
+            let (chunks, rest) = values.as_chunks::<4>();
+            let mut acc = [0.0f64; 4];
+            for x in chunks {
+                for q in 0..4 {
+                    acc[q] += x[q] * 0.0;
+                }
+            }
+            rest.iter().fold((acc[0] + acc[1]) + (acc[2] + acc[3]), |a, &x| a + x * 0.0)
+        }
+        let total: f64 = self
+            .comps
+            .iter()
+            .map(|c| poison(c.chi.as_slice()) + poison(c.theta.as_slice()) + poison(c.rho.as_slice()))
+            .sum();
+        total == 0.0
+    }
+
     /// The boxes the estimates stay in (the known boxes widened to contain 0).
     pub fn estimate_boxes(&self) -> &EstimateBoxes {
         &self.boxes
@@ -638,11 +685,7 @@ impl Bank {
         match &mut self.allocation {
             Allocation::Fixed(fixed) => {
                 for (c, alloc) in self.comps.iter_mut().zip(fixed.iter_mut()) {
-                    alloc.map_into(&c.b_h, &mut c.map).map_err(|source| BankError::Allocation {
-                        pattern: c.pattern.name.clone(),
-                        source,
-                    })?;
-                    c.evaluate_rows(sig);
+                    c.evaluate_unconstrained(alloc, sig, None)?;
                 }
             }
             Allocation::Qp(qp) => qp.command(&mut self.comps, sig, self.config.sample_period, &mut stats)?,
@@ -754,13 +797,9 @@ impl QpBank {
                 last_command,
                 null,
             } = &mut self.comps[i];
-            // Pass 1: the demand from the unconstrained map.
-            unconstrained.map_into(&c.b_h, &mut c.map).map_err(|source| BankError::Allocation {
-                pattern: c.pattern.name.clone(),
-                source,
-            })?;
-            c.evaluate_rows(sig);
-            mul_columns(&c.b_h, c.command.as_slice(), c.demand.as_mut_slice());
+            // Pass 1: the rows of the unconstrained map, the demand d = B_H τ_unc, and the
+            // null-space part n = τ_unc − A_unc d of the row-wise command.
+            c.evaluate_unconstrained(unconstrained, sig, Some(null.as_mut_slice()))?;
             // The box of this compensator: its room, intersected with its rate box.
             let (room_lo, room_hi, rate) = (self.room.lower.as_slice(), self.room.upper.as_slice(), self.rate.as_slice());
             let (box_lo, box_hi) = (qp.bounds.lower.as_mut_slice(), qp.bounds.upper.as_mut_slice());
@@ -786,7 +825,6 @@ impl QpBank {
             // factorization of the same Gram matrix is not needed. The null-space part is then
             // n = τ_unc − u₀. `--solver clarabel` never takes it.
             if self.interior_shortcut {
-                residual_of_map(&c.map.map, c.demand.as_slice(), c.command.as_slice(), null.as_mut_slice());
                 let (cmd, nul) = (c.command.as_mut_slice(), null.as_slice());
                 let (box_lo, box_hi) = (qp.bounds.lower.as_slice(), qp.bounds.upper.as_slice());
                 let inside = (0..nul.len()).all(|r| {
@@ -845,7 +883,6 @@ impl QpBank {
                     // parameterization, whose regressors (pass 1) the laws keep. With the
                     // interior solution and all of n fitting, u = τ_unc: the fixed pinv bank.
                     let sol = qp.solution();
-                    residual_of_map(&c.map.map, c.demand.as_slice(), c.command.as_slice(), null.as_mut_slice());
                     let mut alpha = 1.0f64;
                     for r in 0..null.len() {
                         let (u, nr) = (sol.u[r], null[r]);
@@ -962,10 +999,16 @@ impl Size for usize {
 /// Columns of S = [w₀ | Y | B_F] the row kernel keeps on the stack.
 const K_MAX: usize = 24;
 
-/// `x` clamped to the box `(lo, hi)`. A NaN stays NaN, so the loop's divergence check sees it.
+/// `x` clamped to the box `(lo, hi)` (`lo ≤ hi`, checked in [`Bank::new`]). A NaN stays NaN,
+/// so the loop's divergence check sees it. (`f64::clamp` asserts `lo ≤ hi` on every call.)
 #[inline(always)]
 fn clamp(x: f64, (lo, hi): (f64, f64)) -> f64 {
-    x.clamp(lo, hi)
+    let x = if x < lo { lo } else { x };
+    if x > hi {
+        hi
+    } else {
+        x
+    }
 }
 
 impl Compensator {
@@ -1015,6 +1058,137 @@ impl Compensator {
                 self.fvals[k * nb + bi] = f.eval(t);
             }
         }
+    }
+
+    /// The rows of the pattern's unconstrained map: its fixed rule (fixed mode) or the weighted
+    /// pseudo-inverse (the QP's pass 1). With `null`, also the demand `d = B_H τ` into `demand`
+    /// and the null-space part `n = τ − A d` of the row-wise command into `null`.
+    fn evaluate_unconstrained(
+        &mut self,
+        alloc: &mut FixedAllocator,
+        sig: &FamilySignals,
+        mut null: Option<&mut [f64]>,
+    ) -> Result<(), BankError> {
+        let error = |c: &Self, source| BankError::Allocation {
+            pattern: c.pattern.name.clone(),
+            source,
+        };
+        if !self.inv_w.is_empty() {
+            match self.evaluate_pinv_rows(sig, null.as_deref_mut()) {
+                Some(true) => return Ok(()),
+                Some(false) => return Err(error(self, AllocError::RankDeficient { n: sig.w0.len() })),
+                None => {} // sizes without an unrolled kernel: form the map
+            }
+        }
+        if let Err(source) = alloc.map_into(&self.b_h, &mut self.map) {
+            return Err(error(self, source));
+        }
+        self.evaluate_rows(sig);
+        if let Some(null) = null {
+            mul_columns(&self.b_h, self.command.as_slice(), self.demand.as_mut_slice());
+            residual_of_map(&self.map.map, self.demand.as_slice(), self.command.as_slice(), null);
+        }
+        Ok(())
+    }
+
+    /// The row kernel for the weighted pseudo-inverse `A = W⁻¹B_Hᵀ G⁻¹` (`G = B_H W⁻¹ B_Hᵀ`)
+    /// without forming `A`: `Z = G⁻¹ S` for `S = [w₀ | Y | B_F]` (1 + p + |F| solves of one
+    /// factor), then row r of `[μ | η | −φ]` is `b_rᵀ Z / w_r` — n·(1 + p + |F|) products a
+    /// row, the same as `a_rᵀ S`, but the h solves that form `A` are gone. With `null`, also
+    /// `d = B_H τ` and `n = τ − W⁻¹B_Hᵀ (G⁻¹ d)`. `Some(false)`: `G` is rank deficient;
+    /// `None`: no unrolled kernel for these sizes.
+    fn evaluate_pinv_rows(&mut self, sig: &FamilySignals, null: Option<&mut [f64]>) -> Option<bool> {
+        let (n, p) = (sig.w0.len(), self.theta.nrows());
+        let nf = self.pattern.failed.len();
+        let nb = self.fvals.len().checked_div(nf).unwrap_or(0);
+        self.map.rows.fill(RowState::Free);
+        with_robot_sizes!(n, p, N, P => Some(match (nf, nb) {
+            (0, _) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<0>, Fixed::<1>, null),
+            (1, 1) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<1>, Fixed::<1>, null),
+            (2, 1) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<2>, Fixed::<1>, null),
+            (3, 1) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<3>, Fixed::<1>, null),
+            _ => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, nf, nb, null),
+        }), _ => None)
+    }
+
+    fn evaluate_pinv_rows_with<const N: usize>(
+        &mut self,
+        sig: &FamilySignals,
+        p: impl Size,
+        nf: impl Size,
+        nb: impl Size,
+        null: Option<&mut [f64]>,
+    ) -> bool {
+        let (p, nf, nb) = (p.get(), nf.get(), nb.get());
+        let w = nf * nb;
+        let cols = self.b_h.as_slice().as_chunks::<N>().0;
+        let inv_w = &self.inv_w[..cols.len()];
+        let Some(factor) = GramFactor::<N>::of_columns(cols, inv_w) else {
+            return false;
+        };
+        let column = |x: &[f64]| -> [f64; N] { x.try_into().expect("n entries") };
+        // Z = G⁻¹ [w₀ | Y | B_F], column by column, on the stack
+        let mut z = [[0.0f64; N]; K_MAX];
+        z[0] = factor.solve(&column(sig.w0.as_slice()));
+        for (zl, y) in z[1..1 + p].iter_mut().zip(sig.y.as_slice().chunks_exact(N)) {
+            *zl = factor.solve(&column(y));
+        }
+        for (zk, b) in z[1 + p..1 + p + nf].iter_mut().zip(self.b_f.as_slice().chunks_exact(N)) {
+            *zk = factor.solve(&column(b));
+        }
+        let (z_w0, z_y, z_f) = (&z[0], &z[1..1 + p], &z[1 + p..1 + p + nf]);
+        let (theta, rho, fvals) = (self.theta.as_slice(), self.rho.as_slice(), &self.fvals[..w]);
+        let dot = |a: &[f64; N], b: &[f64; N]| {
+            let mut acc = 0.0;
+            for i in 0..N {
+                acc += a[i] * b[i];
+            }
+            acc
+        };
+        let command = self.command.as_mut_slice();
+        for (r, (b, &iw)) in cols.iter().zip(inv_w).enumerate() {
+            // b_r / w_r: the row of W⁻¹B_Hᵀ
+            let mut v = *b;
+            for x in v.iter_mut() {
+                *x *= iw;
+            }
+            let mu = dot(&v, z_w0);
+            self.mu[r] = mu;
+            let mut u = self.chi[r] * mu;
+            let (eta, th) = (&mut self.eta[r * p..][..p], &theta[r * p..][..p]);
+            for l in 0..p {
+                let e = dot(&v, &z_y[l]);
+                eta[l] = e;
+                u += e * th[l];
+            }
+            if nf > 0 {
+                let (phi, rho_r) = (&mut self.phi[r * nf..][..nf], &rho[r * w..][..w]);
+                for k in 0..nf {
+                    let ph = -dot(&v, &z_f[k]);
+                    phi[k] = ph;
+                    let mut rf = 0.0;
+                    for b in 0..nb {
+                        rf += rho_r[k * nb + b] * fvals[k * nb + b];
+                    }
+                    u += rf * ph;
+                }
+            }
+            command[r] = u;
+        }
+        if let Some(null) = null {
+            let mut d = [0.0f64; N];
+            for (b, &u) in cols.iter().zip(command.iter()) {
+                for i in 0..N {
+                    d[i] += b[i] * u;
+                }
+            }
+            self.demand.as_mut_slice().copy_from_slice(&d);
+            let z_d = factor.solve(&d);
+            for ((nr, b), (&u, &iw)) in null.iter_mut().zip(cols).zip(command.iter().zip(inv_w)) {
+                *nr = u - dot(b, &z_d) * iw;
+            }
+        }
+        true
     }
 
     /// μ = A w₀, η = A Y, φ = −A B_F, then the row-wise command with the current estimates:
