@@ -1,7 +1,7 @@
 //! Small dense kernels that work in caller-provided storage, so the control loop never
 //! allocates. Matrices here are robot-sized (n ≤ 6, h ≤ 12).
 
-use crate::small::{columns, free_gram, map_row, with_small_n, Chol};
+use crate::small::{columns, free_gram, map_row, with_small_n, Chol, Gram};
 use nalgebra::{DMatrix, DVector};
 
 /// A pivot below `RANK_TOL` times the largest diagonal entry counts as zero (rank deficiency).
@@ -101,12 +101,17 @@ pub fn weighted_pinv_into(b: &DMatrix<f64>, w: &DVector<f64>, free: &[bool], reg
 pub struct GramFactor<const N: usize>(Chol<N>);
 
 impl<const N: usize> GramFactor<N> {
-    /// Factors `G` of the columns `cols` with `inv_w[j] = 1 / w_j`; `None` when `G` is
-    /// numerically singular (a pivot at or below `1e-10` of the largest diagonal entry).
+    /// Factors `G` of the columns `all[j]` for `j` in `selected` (in that order), with
+    /// `inv_w[r] = 1 / w` of the r-th selected column; `None` when `G` is numerically singular
+    /// (a pivot at or below `1e-10` of the largest diagonal entry).
     #[inline(always)]
-    pub fn of_columns(cols: &[[f64; N]], inv_w: &[f64]) -> Option<Self> {
-        debug_assert_eq!(cols.len(), inv_w.len());
-        free_gram(cols, |j| inv_w[j], |_| true, 0.0).factor().map(GramFactor)
+    pub fn of_selected(all: &[[f64; N]], selected: &[usize], inv_w: &[f64]) -> Option<Self> {
+        debug_assert_eq!(selected.len(), inv_w.len());
+        let mut g = Gram::zero();
+        for (&j, &iw) in selected.iter().zip(inv_w) {
+            g.add(&all[j], iw);
+        }
+        g.factor().map(GramFactor)
     }
 
     /// `G⁻¹ s`.

@@ -89,3 +89,44 @@ fn singular_and_malformed_rules_are_errors_not_panics() {
     // and the thesis's choice is fine
     assert!(map(FixedRule::Select(vec![1, 2]), &b).is_ok());
 }
+
+/// `GramFactor` applies the `pinv` map without forming it: `W⁻¹Bᵀ(G⁻¹ s)` equals `A s` for the
+/// map `A` of `weighted_pinv_into`, on any selection of columns of a larger `B`, and it refuses
+/// the same rank-deficient selections.
+#[test]
+fn gram_factor_applies_the_pinv_map() {
+    use afc_allocation::GramFactor;
+    for seed in 0..200u64 {
+        let m = 12;
+        let all = mat(3, m, seed);
+        let selected: Vec<usize> = (0..m).filter(|j| (j + seed as usize) % 4 != 0).collect();
+        let h = selected.len();
+        let w = DVector::from_fn(h, |r, _| 0.5 + r as f64);
+        let b = DMatrix::from_fn(3, h, |i, r| all[(i, selected[r])]);
+        let a = map(FixedRule::Pinv(w.clone()), &b).expect("full rank");
+        let cols: Vec<[f64; 3]> = (0..m).map(|j| [all[(0, j)], all[(1, j)], all[(2, j)]]).collect();
+        let inv_w: Vec<f64> = w.iter().map(|x| 1.0 / x).collect();
+        let f = GramFactor::<3>::of_selected(&cols, &selected, &inv_w).expect("full rank");
+        let s = [1.0 - seed as f64 * 0.01, 2.0, -0.5];
+        let z = f.solve(&s);
+        let expect = &a * DVector::from_column_slice(&s);
+        for r in 0..h {
+            let c = &cols[selected[r]];
+            let got = (c[0] * z[0] + c[1] * z[1] + c[2] * z[2]) * inv_w[r];
+            assert!(
+                (got - expect[r]).abs() <= 1e-12 * (1.0 + expect.amax()),
+                "seed {seed} row {r}: {got} vs {}",
+                expect[r]
+            );
+        }
+    }
+    // two columns cannot span three forces
+    let all = mat(3, 4, 7);
+    let cols: Vec<[f64; 3]> = (0..4).map(|j| [all[(0, j)], all[(1, j)], all[(2, j)]]).collect();
+    assert!(GramFactor::<3>::of_selected(&cols, &[0, 2], &[1.0, 1.0]).is_none());
+    assert!(map(
+        FixedRule::Pinv(DVector::from_element(2, 1.0)),
+        &DMatrix::from_fn(3, 2, |i, r| all[(i, [0, 2][r])])
+    )
+    .is_err());
+}

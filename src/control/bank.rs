@@ -63,6 +63,13 @@
 //! solver `auto` and `Solution` rows only (`--solver clarabel` sends every solve to Clarabel).
 //! The allocator's warm start is then left at the last active set it found.
 //!
+//! **Evaluating pinv rows.** For the W-weighted pseudo-inverse `A = W⁻¹B_Hᵀ G⁻¹` (`G = B_H
+//! W⁻¹ B_Hᵀ`; every QP compensator's pass 1 and every fixed `pinv` rule) the map is not formed:
+//! with `Z = G⁻¹ S`, `S = [w₀ | Y | B_F]` (1 + p + |F| solves with one Cholesky factor of the
+//! n × n Gram matrix), row r of `[μ | η | −φ] = A S` is `b_rᵀ Z / w_r`, read from the plant's
+//! `B` in place; the QP's null-space part is `n = τ − W⁻¹B_Hᵀ (G⁻¹ d)`, one more solve. The
+//! Gram matrix, its factor and its rank test are those of the allocator's `pinv` map.
+//!
 //! The limits bind the *total* command, so the compensators allocate in turn, most likely
 //! pattern first (largest mean χ, with a hysteresis of 0.02 so near-ties do not swap places
 //! every step), each into the room the earlier ones
@@ -303,6 +310,8 @@ struct QpBank {
     limits: Bounds,
     /// rate limits (m; ∞ for none)
     rate: DVector<f64>,
+    /// some rate limit is finite (the compensators' previous commands are kept)
+    rated: bool,
     /// what the compensators allocated so far this step left of the limits
     room: Bounds,
     /// allocation order (most likely pattern first)
@@ -518,6 +527,7 @@ impl Bank {
                     room: limits.clone(),
                     limits,
                     rate: DVector::from_vec(rate.clone()),
+                    rated: rate.iter().any(|r| r.is_finite()),
                     order: (0..patterns.len()).collect(),
                     rows: *rows,
                     first_step: true,
@@ -679,7 +689,7 @@ impl Bank {
         let start = Instant::now();
         let mut stats = StepStats::default();
         for c in self.comps.iter_mut() {
-            c.load_signals(sig, &self.config.basis, t);
+            c.load_basis(&self.config.basis, t);
         }
         tau_c.fill(0.0);
         match &mut self.allocation {
@@ -747,15 +757,17 @@ impl Bank {
     }
 }
 
-/// Compensator `c` has allocated: its command is gone from the room, and it becomes its
-/// previous command.
-fn take_room(room: &mut Bounds, c: &Compensator, last_command: &mut DVector<f64>) {
+/// Compensator `c` has allocated: its command is gone from the room, and (with rate limits)
+/// it becomes its previous command.
+fn take_room(room: &mut Bounds, c: &Compensator, last_command: Option<&mut DVector<f64>>) {
     let (lower, upper) = (room.lower.as_mut_slice(), room.upper.as_mut_slice());
     for (&j, &u) in c.pattern.healthy.iter().zip(c.command.as_slice()) {
         lower[j] -= u;
         upper[j] -= u;
     }
-    last_command.copy_from(&c.command);
+    if let Some(last) = last_command {
+        last.copy_from(&c.command);
+    }
 }
 
 impl QpBank {
@@ -800,9 +812,12 @@ impl QpBank {
             // Pass 1: the rows of the unconstrained map, the demand d = B_H τ_unc, and the
             // null-space part n = τ_unc − A_unc d of the row-wise command.
             c.evaluate_unconstrained(unconstrained, sig, Some(null.as_mut_slice()))?;
-            // The box of this compensator: its room, intersected with its rate box.
+            // The box of this compensator: its room, intersected with its rate box; and whether
+            // the unconstrained minimizer u₀ = τ_unc − n and τ_unc itself lie in it.
             let (room_lo, room_hi, rate) = (self.room.lower.as_slice(), self.room.upper.as_slice(), self.rate.as_slice());
             let (box_lo, box_hi) = (qp.bounds.lower.as_mut_slice(), qp.bounds.upper.as_mut_slice());
+            let (cmd, nul) = (c.command.as_mut_slice(), null.as_slice());
+            let (mut u0_inside, mut unc_inside) = (true, true);
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
                 let (mut lo, mut hi) = (room_lo[j], room_hi[j]);
                 if rate[j].is_finite() {
@@ -817,6 +832,9 @@ impl QpBank {
                 }
                 box_lo[r] = lo;
                 box_hi[r] = hi;
+                let (u, u0) = (cmd[r], cmd[r] - nul[r]);
+                u0_inside &= u0 >= lo && u0 <= hi;
+                unc_inside &= u >= lo && u <= hi;
             }
             stats.qp_solves += 1;
             // Interior shortcut (exact): with u_p = 0 the unconstrained minimizer of the QP is
@@ -824,14 +842,11 @@ impl QpBank {
             // the QP's solution (the closed form, no bound active), so the allocator's own
             // factorization of the same Gram matrix is not needed. The null-space part is then
             // n = τ_unc − u₀. `--solver clarabel` never takes it.
-            if self.interior_shortcut {
-                let (cmd, nul) = (c.command.as_mut_slice(), null.as_slice());
-                let (box_lo, box_hi) = (qp.bounds.lower.as_slice(), qp.bounds.upper.as_slice());
-                let inside = (0..nul.len()).all(|r| {
-                    let u0 = cmd[r] - nul[r];
-                    u0 >= box_lo[r] && u0 <= box_hi[r]
-                });
-                if inside {
+            if self.interior_shortcut && u0_inside {
+                // With τ_unc in the box too, all of n fits (α = 1, the box is convex) and the
+                // command is τ_unc itself, bit for bit (the fixed pinv bank's). Else α < 1 is
+                // set by the rows where τ_unc leaves the box.
+                if !unc_inside {
                     let mut alpha = 1.0f64;
                     for r in 0..nul.len() {
                         let (u0, nr) = (cmd[r] - nul[r], nul[r]);
@@ -841,18 +856,18 @@ impl QpBank {
                             alpha = alpha.min((box_lo[r] - u0) / nr);
                         }
                     }
-                    // α = 1: the command is τ_unc itself, bit for bit (the fixed pinv bank's)
                     if alpha < 1.0 {
                         let alpha = alpha.max(0.0);
                         for r in 0..nul.len() {
                             cmd[r] -= (1.0 - alpha) * nul[r];
                         }
                     }
-                    take_room(&mut self.room, c, last_command);
-                    continue;
                 }
+                take_room(&mut self.room, c, self.rated.then_some(last_command));
+                continue;
             }
             // Pass 2: QP in the room left, then the rows.
+            c.load_columns(sig);
             qp.b.copy_from(&c.b_h);
             qp.demand.copy_from(&c.demand);
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
@@ -932,7 +947,7 @@ impl QpBank {
                     }
                 }
             }
-            take_room(&mut self.room, c, last_command);
+            take_room(&mut self.room, c, self.rated.then_some(last_command));
         }
         self.first_step = false;
         Ok(())
@@ -1044,18 +1059,43 @@ impl Compensator {
         }
     }
 
-    /// This pattern's columns of B and the basis values of its failed actuators at t.
-    fn load_signals(&mut self, sig: &FamilySignals, basis: &[Vec<Basis>], t: f64) {
-        let n = sig.b.nrows();
-        let b = sig.b.as_slice();
-        for (col, &j) in self.b_h.as_mut_slice().chunks_exact_mut(n).zip(&self.pattern.healthy) {
-            col.copy_from_slice(&b[j * n..(j + 1) * n]);
-        }
+    /// The basis values of the failed actuators at t.
+    fn load_basis(&mut self, basis: &[Vec<Basis>], t: f64) {
         let nb = basis.first().map_or(0, |b| b.len());
         for (k, &j) in self.pattern.failed.iter().enumerate() {
-            self.b_f.as_mut_slice()[k * n..(k + 1) * n].copy_from_slice(&b[j * n..(j + 1) * n]);
             for (bi, f) in basis[j].iter().enumerate() {
                 self.fvals[k * nb + bi] = f.eval(t);
+            }
+        }
+    }
+
+    /// This pattern's columns of B, healthy (`b_h`) and failed (`b_f`), for the kernels that
+    /// read them from the pattern (the pinv kernel reads them from `sig.b` in place).
+    fn load_columns(&mut self, sig: &FamilySignals) {
+        // (for the robot sizes a column is a register copy, not a call to memcpy)
+        fn gather<const N: usize>(b: &[f64], columns: &[usize], out: &mut [f64]) {
+            let b = b.as_chunks::<N>().0;
+            for (col, &j) in out.as_chunks_mut::<N>().0.iter_mut().zip(columns) {
+                *col = b[j];
+            }
+        }
+        let n = sig.b.nrows();
+        let b = sig.b.as_slice();
+        let (healthy, failed) = (&self.pattern.healthy, &self.pattern.failed);
+        let (b_h, b_f) = (self.b_h.as_mut_slice(), self.b_f.as_mut_slice());
+        match n {
+            2 => {
+                gather::<2>(b, healthy, b_h);
+                gather::<2>(b, failed, b_f);
+            }
+            3 => {
+                gather::<3>(b, healthy, b_h);
+                gather::<3>(b, failed, b_f);
+            }
+            _ => {
+                for (col, &j) in b_h.chunks_exact_mut(n).zip(healthy).chain(b_f.chunks_exact_mut(n).zip(failed)) {
+                    col.copy_from_slice(&b[j * n..(j + 1) * n]);
+                }
             }
         }
     }
@@ -1080,6 +1120,7 @@ impl Compensator {
                 None => {} // sizes without an unrolled kernel: form the map
             }
         }
+        self.load_columns(sig);
         if let Err(source) = alloc.map_into(&self.b_h, &mut self.map) {
             return Err(error(self, source));
         }
@@ -1121,11 +1162,13 @@ impl Compensator {
     ) -> bool {
         let (p, nf, nb) = (p.get(), nf.get(), nb.get());
         let w = nf * nb;
-        let cols = self.b_h.as_slice().as_chunks::<N>().0;
-        let inv_w = &self.inv_w[..cols.len()];
-        let Some(factor) = GramFactor::<N>::of_columns(cols, inv_w) else {
+        let all = sig.b.as_slice().as_chunks::<N>().0;
+        let healthy = &self.pattern.healthy;
+        let inv_w = &self.inv_w[..healthy.len()];
+        let Some(factor) = GramFactor::<N>::of_selected(all, healthy, inv_w) else {
             return false;
         };
+        let cols = || healthy.iter().map(|&j| &all[j]);
         let column = |x: &[f64]| -> [f64; N] { x.try_into().expect("n entries") };
         // Z = G⁻¹ [w₀ | Y | B_F], column by column, on the stack
         let mut z = [[0.0f64; N]; K_MAX];
@@ -1133,8 +1176,8 @@ impl Compensator {
         for (zl, y) in z[1..1 + p].iter_mut().zip(sig.y.as_slice().chunks_exact(N)) {
             *zl = factor.solve(&column(y));
         }
-        for (zk, b) in z[1 + p..1 + p + nf].iter_mut().zip(self.b_f.as_slice().chunks_exact(N)) {
-            *zk = factor.solve(&column(b));
+        for (zk, &j) in z[1 + p..1 + p + nf].iter_mut().zip(&self.pattern.failed) {
+            *zk = factor.solve(&all[j]);
         }
         let (z_w0, z_y, z_f) = (&z[0], &z[1..1 + p], &z[1 + p..1 + p + nf]);
         let (theta, rho, fvals) = (self.theta.as_slice(), self.rho.as_slice(), &self.fvals[..w]);
@@ -1146,7 +1189,7 @@ impl Compensator {
             acc
         };
         let command = self.command.as_mut_slice();
-        for (r, (b, &iw)) in cols.iter().zip(inv_w).enumerate() {
+        for (r, (b, &iw)) in cols().zip(inv_w).enumerate() {
             // b_r / w_r: the row of W⁻¹B_Hᵀ
             let mut v = *b;
             for x in v.iter_mut() {
@@ -1177,14 +1220,14 @@ impl Compensator {
         }
         if let Some(null) = null {
             let mut d = [0.0f64; N];
-            for (b, &u) in cols.iter().zip(command.iter()) {
+            for (b, &u) in cols().zip(command.iter()) {
                 for i in 0..N {
                     d[i] += b[i] * u;
                 }
             }
             self.demand.as_mut_slice().copy_from_slice(&d);
             let z_d = factor.solve(&d);
-            for ((nr, b), (&u, &iw)) in null.iter_mut().zip(cols).zip(command.iter().zip(inv_w)) {
+            for ((nr, b), (&u, &iw)) in null.iter_mut().zip(cols()).zip(command.iter().zip(inv_w)) {
                 *nr = u - dot(b, &z_d) * iw;
             }
         }
