@@ -1037,22 +1037,38 @@ impl Compensator {
         let theta_box = &theta_box[..p];
         let (rho_box, fvals) = (&self.rho_box[..w], &self.fvals[..w]);
         let (chi, theta, rho) = (self.chi.as_mut_slice(), self.theta.as_mut_slice(), self.rho.as_mut_slice());
-        for (r, &j) in self.pattern.healthy.iter().enumerate() {
+        let healthy = &self.pattern.healthy;
+        // One pass per estimate, each over exact-size rows (no index checks inside); a row whose
+        // actuator has g = 0 does not move.
+        for ((x, &m), &j) in chi.iter_mut().zip(&self.mu).zip(healthy) {
             let g = gains[j];
-            if g == 0.0 {
-                continue;
+            if g != 0.0 {
+                *x = clamp(*x - rc * g * m, (0.0, 1.0));
             }
-            chi[r] = clamp(chi[r] - rc * g * self.mu[r], (0.0, 1.0));
-            let (th, eta) = (&mut theta[r * p..][..p], &self.eta[r * p..][..p]);
-            for ((t, &e), &bx) in th.iter_mut().zip(eta).zip(theta_box) {
-                *t = clamp(*t - rt * g * e, bx);
+        }
+        if p > 0 {
+            for ((th, eta), &j) in theta.chunks_exact_mut(p).zip(self.eta.chunks_exact(p)).zip(healthy) {
+                let g = gains[j];
+                if g != 0.0 {
+                    for ((t, &e), &bx) in th.iter_mut().zip(eta).zip(theta_box) {
+                        *t = clamp(*t - rt * g * e, bx);
+                    }
+                }
             }
-            if w > 0 {
-                let (rh, phi) = (&mut rho[r * w..][..w], &self.phi[r * nf..][..nf]);
-                for (k, &ph) in phi.iter().enumerate() {
-                    let step = rr * g * ph;
-                    for b in k * nb..(k + 1) * nb {
-                        rh[b] = clamp(rh[b] - step * fvals[b], rho_box[b]);
+        }
+        if w > 0 {
+            for ((rh, phi), &j) in rho.chunks_exact_mut(w).zip(self.phi.chunks_exact(nf)).zip(healthy) {
+                let g = gains[j];
+                if g != 0.0 {
+                    for ((rk, (bk, fk)), &ph) in rh
+                        .chunks_exact_mut(nb)
+                        .zip(rho_box.chunks_exact(nb).zip(fvals.chunks_exact(nb)))
+                        .zip(phi)
+                    {
+                        let step = rr * g * ph;
+                        for ((x, &bx), &f) in rk.iter_mut().zip(bk).zip(fk) {
+                            *x = clamp(*x - step * f, bx);
+                        }
                     }
                 }
             }
