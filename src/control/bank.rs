@@ -128,6 +128,49 @@ macro_rules! with_robot_sizes {
     };
 }
 
+/// Runs `$body` with `$f`, `$b` bound to the number of failed actuators `$nf` and the basis
+/// length `$nb` as [`Fixed`] sizes for no failed actuator and for up to six failed actuators with
+/// one basis function (complete and stuck failures: the helicopter's joints, one at a time or as
+/// legs of two), so the per-row kernels unroll; else to the run-time sizes.
+macro_rules! with_failure_sizes {
+    ($nf:expr, $nb:expr, $f:ident, $b:ident => $body:expr) => {
+        match ($nf, $nb) {
+            (0, _) => {
+                let ($f, $b) = (Fixed::<0>, Fixed::<1>);
+                $body
+            }
+            (1, 1) => {
+                let ($f, $b) = (Fixed::<1>, Fixed::<1>);
+                $body
+            }
+            (2, 1) => {
+                let ($f, $b) = (Fixed::<2>, Fixed::<1>);
+                $body
+            }
+            (3, 1) => {
+                let ($f, $b) = (Fixed::<3>, Fixed::<1>);
+                $body
+            }
+            (4, 1) => {
+                let ($f, $b) = (Fixed::<4>, Fixed::<1>);
+                $body
+            }
+            (5, 1) => {
+                let ($f, $b) = (Fixed::<5>, Fixed::<1>);
+                $body
+            }
+            (6, 1) => {
+                let ($f, $b) = (Fixed::<6>, Fixed::<1>);
+                $body
+            }
+            (nf, nb) => {
+                let ($f, $b) = (nf, nb);
+                $body
+            }
+        }
+    };
+}
+
 /// How much larger a compensator's mean χ must be than its predecessor's before it takes its
 /// place in the allocation order (QP mode).
 pub const ORDER_HYSTERESIS: f64 = 0.02;
@@ -728,13 +771,9 @@ impl Bank {
         for c in self.comps.iter_mut() {
             let nf = c.pattern.failed.len();
             // unrolled as the row kernel is (`Compensator::evaluate_rows`)
-            with_robot_sizes!(n, p, _N, P => match (nf, nb) {
-                (0, _) => c.adapt_rows(Fixed::<P>, Fixed::<0>, Fixed::<1>, gains, rates, &boxes.theta),
-                (1, 1) => c.adapt_rows(Fixed::<P>, Fixed::<1>, Fixed::<1>, gains, rates, &boxes.theta),
-                (2, 1) => c.adapt_rows(Fixed::<P>, Fixed::<2>, Fixed::<1>, gains, rates, &boxes.theta),
-                (3, 1) => c.adapt_rows(Fixed::<P>, Fixed::<3>, Fixed::<1>, gains, rates, &boxes.theta),
-                _ => c.adapt_rows(Fixed::<P>, nf, nb, gains, rates, &boxes.theta),
-            }, _ => c.adapt_rows(p, nf, nb, gains, rates, &boxes.theta));
+            with_robot_sizes!(n, p, _N, P => with_failure_sizes!(nf, nb, failed, basis => {
+                c.adapt_rows(Fixed::<P>, failed, basis, gains, rates, &boxes.theta)
+            }), _ => c.adapt_rows(p, nf, nb, gains, rates, &boxes.theta));
         }
     }
 
@@ -1159,13 +1198,9 @@ impl Compensator {
         let nf = self.pattern.failed.len();
         let nb = self.fvals.len().checked_div(nf).unwrap_or(0);
         self.map.rows.fill(RowState::Free);
-        with_robot_sizes!(n, p, N, P => Some(match (nf, nb) {
-            (0, _) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<0>, Fixed::<1>, null),
-            (1, 1) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<1>, Fixed::<1>, null),
-            (2, 1) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<2>, Fixed::<1>, null),
-            (3, 1) => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, Fixed::<3>, Fixed::<1>, null),
-            _ => self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, nf, nb, null),
-        }), _ => None)
+        with_robot_sizes!(n, p, N, P => Some(with_failure_sizes!(nf, nb, failed, basis => {
+            self.evaluate_pinv_rows_with::<N>(sig, Fixed::<P>, failed, basis, null)
+        })), _ => None)
     }
 
     fn evaluate_pinv_rows_with<const N: usize>(
@@ -1258,15 +1293,11 @@ impl Compensator {
         let (n, p) = (sig.w0.len(), self.theta.nrows());
         let nf = self.pattern.failed.len();
         let nb = self.fvals.len().checked_div(nf).unwrap_or(0);
-        // the robot sizes, and up to three failed actuators with one basis function (complete
-        // and stuck failures) unrolled; every other size through the same code at run time
-        with_robot_sizes!(n, p, N, P => match (nf, nb) {
-            (0, _) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<0>, Fixed::<1>),
-            (1, 1) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<1>, Fixed::<1>),
-            (2, 1) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<2>, Fixed::<1>),
-            (3, 1) => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, Fixed::<3>, Fixed::<1>),
-            _ => self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, nf, nb),
-        }, _ => self.evaluate_rows_with::<{ afc_allocation::MAX_N }>(sig, n, p, nf, nb))
+        // the robot sizes and the common failure sizes unrolled; every other size through the
+        // same code at run time
+        with_robot_sizes!(n, p, N, P => with_failure_sizes!(nf, nb, failed, basis => {
+            self.evaluate_rows_with::<N>(sig, Fixed::<N>, Fixed::<P>, failed, basis)
+        }), _ => self.evaluate_rows_with::<{ afc_allocation::MAX_N }>(sig, n, p, nf, nb))
     }
 
     /// `CAP` ≥ n: the stack arrays' length (n itself for the robot sizes); `nf` = |F|, `nb` the
