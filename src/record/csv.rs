@@ -78,6 +78,9 @@ pub struct CsvFormat {
 }
 
 impl Format for CsvFormat {
+    /// (of the patterns, only the mean χ)
+    const WRITES_PATTERN_DETAIL: bool = false;
+
     fn begin(mut file: OutputFile, info: &RunInfo, _: &Setup) -> Result<Self, RecordError> {
         let mut line = String::with_capacity(1024);
         for (i, c) in columns(info).iter().enumerate() {

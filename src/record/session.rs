@@ -25,6 +25,12 @@ pub struct Setup {
 /// What a file format does; [`FileRecorder`] does the rest. Steps reach a format already
 /// checked against the run.
 pub trait Format: Sized {
+    /// Whether `write` reads the patterns' θ, ρ, allocation rows and commands. A format that
+    /// reads only their χ (the plots, the CSV's mean χ) says `false`, and the pending final
+    /// step it keeps on every skipped step holds only χ (a 299-pattern step has ~30 000 other
+    /// numbers).
+    const WRITES_PATTERN_DETAIL: bool = true;
+
     /// What the format needs of the run beyond the shared checks; called before any file
     /// exists.
     fn validate(_info: &RunInfo, _setup: &Setup) -> Result<(), RunProblem> {
@@ -201,7 +207,7 @@ impl<F: Format> Open<F> {
             self.shape.check_finite(view).map_err(fault)?;
             self.format.write(view)
         } else {
-            self.pending.copy_from(view);
+            self.pending.copy_from(view, F::WRITES_PATTERN_DETAIL);
             self.pending_valid = true;
             Ok(())
         }
@@ -294,8 +300,9 @@ fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
 }
 
 impl OwnedStep {
-    /// Copies `view`, reusing the buffers (no allocation once they have grown).
-    fn copy_from(&mut self, view: &StepView<'_>) {
+    /// Copies `view`, reusing the buffers (no allocation once they have grown); without
+    /// `detail`, of the patterns only χ (θ, ρ, rows and commands are left empty).
+    fn copy_from(&mut self, view: &StepView<'_>, detail: bool) {
         self.step = view.step;
         self.t = view.t;
         copy_into(&mut self.output, view.output);
@@ -311,10 +318,12 @@ impl OwnedStep {
         self.patterns.resize_with(view.patterns.len(), OwnedPattern::default);
         for (dst, src) in self.patterns.iter_mut().zip(view.patterns) {
             copy_into(&mut dst.chi, src.chi);
-            copy_into(&mut dst.theta, src.theta);
-            copy_into(&mut dst.rho, src.rho);
-            copy_into(&mut dst.rows, src.rows);
-            copy_into(&mut dst.command, src.command);
+            if detail {
+                copy_into(&mut dst.theta, src.theta);
+                copy_into(&mut dst.rho, src.rho);
+                copy_into(&mut dst.rows, src.rows);
+                copy_into(&mut dst.command, src.command);
+            }
         }
     }
 
@@ -403,11 +412,40 @@ mod tests {
     fn the_pending_copy_reuses_its_buffers() {
         let info = info();
         let mut pending = OwnedStep::default();
-        Fake::new(1, &info).with_view(|v| pending.copy_from(v));
+        Fake::new(1, &info).with_view(|v| pending.copy_from(v, true));
         let before = pending.patterns[1].theta.as_ptr();
-        Fake::new(2, &info).with_view(|v| pending.copy_from(v));
+        Fake::new(2, &info).with_view(|v| pending.copy_from(v, true));
         assert_eq!(pending.patterns[1].theta.as_ptr(), before);
         assert_eq!(pending.step, 2);
+    }
+
+    #[test]
+    fn a_chi_only_pending_copy_keeps_chi_and_nothing_else_of_the_patterns() {
+        let info = info();
+        let mut pending = OwnedStep::default();
+        Fake::new(3, &info).with_view(|v| {
+            pending.copy_from(v, false);
+            assert!(v.patterns.iter().any(|p| !p.theta.is_empty() && !p.command.is_empty()));
+            assert_eq!(pending.patterns.len(), v.patterns.len());
+            for (kept, seen) in pending.patterns.iter().zip(v.patterns) {
+                assert_eq!(kept.chi, seen.chi);
+                assert!(kept.theta.is_empty() && kept.rho.is_empty() && kept.rows.is_empty() && kept.command.is_empty());
+            }
+            assert_eq!(
+                (pending.step, &pending.output[..], &pending.command[..]),
+                (v.step, v.output, v.command)
+            );
+        });
+        // and a full copy after it holds everything again
+        Fake::new(4, &info).with_view(|v| {
+            pending.copy_from(v, true);
+            for (kept, seen) in pending.patterns.iter().zip(v.patterns) {
+                assert_eq!(
+                    (&kept.theta[..], &kept.rho[..], &kept.command[..]),
+                    (seen.theta, seen.rho, seen.command)
+                );
+            }
+        });
     }
 
     #[test]

@@ -223,6 +223,9 @@ impl Layout {
 }
 
 impl Format for SvgFormat {
+    /// (of the patterns, only the mean χ)
+    const WRITES_PATTERN_DETAIL: bool = false;
+
     fn validate(info: &RunInfo, _: &Setup) -> Result<(), RunProblem> {
         if info.duration.is_finite() && info.duration > 0.0 {
             Ok(())
