@@ -130,6 +130,13 @@
 //!
 //! The affine map `u = A_loc d + o` at the current active set: rows `Fr` hold `A_Fr`/`o_Fr`,
 //! rows `S` hold zero / `u_S`. A controller evaluates its own row-wise parameterization with it.
+//! When the demand is attainable the solve does not form it: the free rows' efforts come from
+//! the multiplier (`u_Fr = u_p + W⁻¹B_Frᵀλ`, the same numbers as `A_Fr r` to rounding) and
+//! [`QpAllocator::local_map`] forms the map on first request from that solve's data, so a
+//! controller that needs only the solution and its active set ([`QpAllocator::active_rows`])
+//! does not pay for h map rows (the 12 × 3 interior solve: 5 100 → 3 200 instructions). The
+//! slack problem's regularized Gram matrix can be ill-conditioned, so there the efforts are
+//! evaluated through the map's own rows, formed at the solve.
 
 // Numeric kernels index several arrays with one loop variable; `!(a < b)` is used on purpose
 // so that NaN fails every check.

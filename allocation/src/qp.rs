@@ -4,7 +4,7 @@
 
 use crate::active_set::{self, Params, StageEnd, View, Work};
 use crate::linalg::{cholesky_solve_in_place, weighted_pinv_into, MAX_N};
-use crate::small::{columns, dot, free_gram, map_row, with_small_n, SMALL_N};
+use crate::small::{all_finite, columns, dot, free_gram, map_row, with_small_n, SMALL_N};
 use crate::{AllocError, Bounds, LocalMap, RowState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
@@ -169,6 +169,14 @@ pub struct QpAllocator {
     g: DMatrix<f64>,
     rhs: DVector<f64>,
     local: LocalMap,
+    /// the local map of the last exact evaluation is not formed yet ([`Self::local_map`] forms
+    /// it from `map_b`, `map_d` and the solution); its rows are always current
+    map_due: bool,
+    /// of the last exact evaluation, for the map formed on request: `B`, `u_p` and
+    /// `s = d − r = B_S u_S + B_Fr u_p,Fr`
+    map_b: DMatrix<f64>,
+    map_preferred: DVector<f64>,
+    map_shift: DVector<f64>,
     solution: QpSolution,
     counters: QpCounters,
 }
@@ -259,6 +267,10 @@ impl QpAllocator {
             g: DMatrix::zeros(n, n),
             rhs: DVector::zeros(n),
             local: LocalMap::zeros(h, n),
+            map_due: false,
+            map_b: DMatrix::zeros(n, h),
+            map_preferred: DVector::zeros(h),
+            map_shift: DVector::zeros(n),
             solution,
             counters: QpCounters::default(),
         })
@@ -284,8 +296,20 @@ impl QpAllocator {
         &self.solution
     }
 
-    pub fn local_map(&self) -> &LocalMap {
+    /// The local map at the last solve's active set. With the exact problem (the demand
+    /// attainable) the solve leaves it unformed — a controller that uses only the solution and
+    /// the active set ([`Self::active_rows`]) does not pay for the h map rows — and the first
+    /// call forms it from that solve's data (kept at the solve, so later writes to
+    /// [`b`](Self::b), [`demand`](Self::demand) or [`preferred`](Self::preferred) do not
+    /// change it).
+    pub fn local_map(&mut self) -> &LocalMap {
+        self.form_map();
         &self.local
+    }
+
+    /// The last solve's active set (the rows of its local map), without forming the map.
+    pub fn active_rows(&self) -> &[RowState] {
+        &self.local.rows
     }
 
     pub fn counters(&self) -> QpCounters {
@@ -546,7 +570,7 @@ impl QpAllocator {
                 });
             }
         }
-        if self.b.iter().chain(self.demand.iter()).any(|x| !x.is_finite()) {
+        if !all_finite(self.b.as_slice()) || !all_finite(self.demand.as_slice()) {
             return Err(AllocError::Invalid {
                 what: "B or demand",
                 why: "contains a non-finite entry".into(),
@@ -590,7 +614,7 @@ impl QpAllocator {
     pub fn remap(&mut self, rows: &[RowState]) -> &LocalMap {
         self.rows.copy_from_slice(rows);
         self.solve_free_rows();
-        &self.local
+        self.local_map()
     }
 
     /// Polishes Clarabel's active set: evaluates it exactly and, while the KKT verification
@@ -631,7 +655,52 @@ impl QpAllocator {
     /// The exact minimizer on the free rows for the active set in `self.rows` (crate docs):
     /// solution, multipliers, residual and local map, and `self.scale`.
     fn solve_free_rows(&mut self) {
+        self.map_due = false;
         with_small_n!(self.n, N => self.solve_free_rows_small::<N>(), _ => self.solve_free_rows_dyn())
+    }
+
+    /// Forms the local map of the last exact evaluation if it is due, as the eager evaluation
+    /// of the regularized (slack) case forms its own: rows `G⁻¹b_j/w_j` of the free set's
+    /// factor, offsets `u_p,j − A_j s` (so with `u_p = 0` and no row at a bound, `s = 0` and the
+    /// offsets are exactly 0, the pinv map's).
+    fn form_map(&mut self) {
+        if self.map_due {
+            with_small_n!(self.n, N => self.form_map_small::<N>(), _ => unreachable!("the dynamic sizes form the map eagerly"));
+            self.map_due = false;
+        }
+    }
+
+    fn form_map_small<const N: usize>(&mut self) {
+        let h = self.h;
+        let cols = columns::<N>(self.map_b.as_slice());
+        let rows = &self.local.rows[..];
+        let inv_w = &self.inv_weights[..h];
+        let f = free_gram(cols, |j| inv_w[j], |j| !rows[j].is_active(), 0.0)
+            .factor()
+            .expect("the free set's Gram matrix factored at the solve, from the same data");
+        let mut shift = [0.0; N];
+        shift.copy_from_slice(self.map_shift.as_slice());
+        let (map, offset, u) = (
+            self.local.map.as_mut_slice(),
+            self.local.offset.as_mut_slice(),
+            self.solution.u.as_slice(),
+        );
+        let up = self.map_preferred.as_slice();
+        for (j, b) in cols.iter().enumerate() {
+            if rows[j].is_active() {
+                for c in 0..N {
+                    map[c * h + j] = 0.0;
+                }
+                offset[j] = u[j];
+            } else {
+                // A_Fr row = (G⁻¹ b_j / w_j)ᵀ ; offset_Fr = u_p − A_Fr s
+                let a = map_row(&f, b, inv_w[j]);
+                for c in 0..N {
+                    map[c * h + j] = a[c];
+                }
+                offset[j] = up[j] - dot(&a, &shift);
+            }
+        }
     }
 
     /// [`solve_free_rows`](Self::solve_free_rows) with fixed-size kernels (`n ≤ SMALL_N`).
@@ -681,10 +750,53 @@ impl QpAllocator {
         }
         let lam = f.solve(&r);
         sol.force_multiplier.copy_from_slice(&lam);
-        let map = self.local.map.as_mut_slice();
-        let offset = self.local.offset.as_mut_slice();
         let mut resid = d;
         let mut scale = 1e-300f64;
+        if !unattainable {
+            // The exact problem: u_Fr = u_p + W⁻¹B_Frᵀλ (= u_p + A_Fr r), the map formed only
+            // on request (`form_map`).
+            let (u, nu, inv_w) = (
+                &mut sol.u.as_mut_slice()[..h],
+                &mut sol.bound_multiplier.as_mut_slice()[..h],
+                &self.inv_weights[..h],
+            );
+            let (w, up, local_rows) = (&w[..h], &up[..h], &mut self.local.rows[..h]);
+            for (j, b) in cols.iter().enumerate() {
+                local_rows[j] = rows[j];
+                let bl = dot(b, &lam);
+                if free(j) {
+                    u[j] += bl * inv_w[j];
+                    nu[j] = 0.0;
+                } else {
+                    nu[j] = bl - w[j] * (u[j] - up[j]);
+                }
+                // (data checked finite: a plain comparison is `f64::max` here)
+                let (a, c) = (bl.abs(), (w[j] * (u[j] - up[j])).abs());
+                if a > scale {
+                    scale = a;
+                }
+                if c > scale {
+                    scale = c;
+                }
+                for i in 0..N {
+                    resid[i] -= b[i] * u[j];
+                }
+            }
+            sol.residual.copy_from_slice(&resid);
+            sol.unattainable = false;
+            self.scale = scale;
+            self.map_b.copy_from(&self.b);
+            self.map_preferred.copy_from(&self.preferred);
+            for i in 0..N {
+                self.map_shift[i] = d[i] - r[i];
+            }
+            self.map_due = true;
+            return;
+        }
+        // The regularized (slack) problem: its Gram matrix can be ill-conditioned, so u is
+        // evaluated through the map's own rows (and the map reproduces it to rounding).
+        let map = self.local.map.as_mut_slice();
+        let offset = self.local.offset.as_mut_slice();
         for (j, b) in cols.iter().enumerate() {
             self.local.rows[j] = rows[j];
             let bl = dot(b, &lam);

@@ -48,7 +48,9 @@ fn relative_gap(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
 }
 
 /// Panics with `what` unless `fast` and `reference` are the same answer.
-fn assert_same(p: &Problem, fast: &QpAllocator, reference: &QpAllocator, what: &str) -> Agreement {
+fn assert_same(p: &Problem, fast: &mut QpAllocator, reference: &mut QpAllocator, what: &str) -> Agreement {
+    // (the fast path forms its local map on request; both are formed here)
+    let (fast_map, reference_map) = (fast.local_map().clone(), reference.local_map().clone());
     let (fs, rs) = (fast.solution(), reference.solution());
     if fs.unattainable != rs.unattainable {
         // Only one way round, and only with a certificate: Clarabel's stage 1 can miss a
@@ -87,7 +89,7 @@ fn assert_same(p: &Problem, fast: &QpAllocator, reference: &QpAllocator, what: &
         degenerate_rows: 0,
         reference_missed_attainable: false,
     };
-    let (fr, rr) = (&fast.local_map().rows, &reference.local_map().rows);
+    let (fr, rr) = (&fast_map.rows, &reference_map.rows);
     let scale = fs.force_multiplier.amax() * p.b.amax() + 1e-300;
     for j in 0..fr.len() {
         if fr[j] == rr[j] {
@@ -109,9 +111,9 @@ fn assert_same(p: &Problem, fast: &QpAllocator, reference: &QpAllocator, what: &
         agreement.degenerate_rows += 1;
     }
     if agreement.degenerate_rows == 0 {
-        let dm = (&fast.local_map().map - &reference.local_map().map).amax();
+        let dm = (&fast_map.map - &reference_map.map).amax();
         assert!(
-            dm <= 1e-12 * (1.0 + reference.local_map().map.amax()),
+            dm <= 1e-12 * (1.0 + reference_map.map.amax()),
             "{what}: local maps differ by {dm:e}"
         );
     }
@@ -171,7 +173,7 @@ impl Tally {
         }
         self.unattainable += s.unattainable as usize;
         self.infinite_sides += p.bounds.lower.iter().chain(p.bounds.upper.iter()).any(|x| !x.is_finite()) as usize;
-        let active = a.local_map().active_count();
+        let active = a.active_rows().iter().filter(|r| r.is_active()).count();
         self.active_rows += active;
         self.max_active = self.max_active.max(active);
         self.iterations += s.active_set_iterations as u64;
@@ -206,7 +208,7 @@ fn fast_path_matches_clarabel_on_random_problems() {
             rs.clarabel_status
         );
         tally.add(&p, &fs, &fast);
-        let agreement = assert_same(&p, &fast, &reference, &what);
+        let agreement = assert_same(&p, &mut fast, &mut reference, &what);
         tally.degenerate_rows += agreement.degenerate_rows;
         tally.reference_missed_attainable += agreement.reference_missed_attainable as usize;
         if fs.path == SolvePath::ActiveSet {
@@ -259,7 +261,7 @@ fn warm_start_follows_a_moving_demand() {
             load(&mut reference, &p);
             let s = fast.solve().unwrap().clone();
             reference.solve().unwrap();
-            assert_same(&p, &fast, &reference, &format!("run {run} step {step}"));
+            assert_same(&p, &mut fast, &mut reference, &format!("run {run} step {step}"));
             if s.path == SolvePath::ActiveSet {
                 total_iterations += s.active_set_iterations as u64;
                 fast_solves += 1;
@@ -407,7 +409,7 @@ mod property {
             let rs = reference.solve().unwrap().clone();
             prop_assume!(rs.path == SolvePath::Clarabel, "the reference itself needed the fallback");
             prop_assert_ne!(fs.path, SolvePath::Fallback);
-            assert_same(&p, &fast, &reference, "proptest case");
+            assert_same(&p, &mut fast, &mut reference, "proptest case");
             if fs.path == SolvePath::ActiveSet {
                 assert_kkt(&p, &fs, "proptest case");
             }

@@ -953,7 +953,7 @@ impl QpBank {
                         c.command.copy_from(&sol.u);
                         c.command.axpy(alpha, null, 1.0);
                     }
-                    c.map.rows.copy_from_slice(&qp.local_map().rows);
+                    c.map.rows.copy_from_slice(qp.active_rows());
                 }
                 QpRows::LocalMap => {
                     c.map.copy_from(qp.local_map());
