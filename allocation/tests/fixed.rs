@@ -99,7 +99,7 @@ fn gram_factor_applies_the_pinv_map() {
     for seed in 0..200u64 {
         let m = 12;
         let all = mat(3, m, seed);
-        let selected: Vec<usize> = (0..m).filter(|j| (j + seed as usize) % 4 != 0).collect();
+        let selected: Vec<usize> = (0..m).filter(|j| !(j + seed as usize).is_multiple_of(4)).collect();
         let h = selected.len();
         let w = DVector::from_fn(h, |r, _| 0.5 + r as f64);
         let b = DMatrix::from_fn(3, h, |i, r| all[(i, selected[r])]);
