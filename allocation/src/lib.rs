@@ -152,7 +152,7 @@ mod small;
 
 pub use fixed::{FixedAllocator, FixedRule};
 pub use kkt::{kkt_residuals, KktReport};
-pub use linalg::{weighted_pinv_into, GramFactor, MAX_N};
+pub use linalg::{all_finite, non_finite_poison, weighted_pinv_into, GramFactor, MAX_N};
 pub use problem::{limit_and_rate_box, Bounds, BoxPriority, LocalMap, RowState};
 pub use qp::{ClarabelStatus, QpAllocator, QpCounters, QpSettings, QpSolution, SolvePath, SolverChoice};
 

@@ -227,3 +227,43 @@ pub(crate) fn lu_solve_in_place(lu: &DMatrix<f64>, k: usize, perm: &[usize], b: 
         x[i] = s / lu[(i, i)];
     }
 }
+
+/// 0 (±0) when every value is finite and NaN when some value is NaN or ±∞: `x · 0` is ±0 for a
+/// finite x and NaN otherwise, summed in four lanes, which the compiler vectorizes. Sums of
+/// poisons over many slices test them all with one comparison at the end.
+pub fn non_finite_poison(values: &[f64]) -> f64 {
+    let (chunks, rest) = values.as_chunks::<4>();
+    let mut acc = [0.0f64; 4];
+    for c in chunks {
+        for i in 0..4 {
+            acc[i] += c[i] * 0.0;
+        }
+    }
+    rest.iter().fold((acc[0] + acc[1]) + (acc[2] + acc[3]), |a, &x| a + x * 0.0)
+}
+
+/// Whether every value is finite ([`non_finite_poison`] is 0).
+pub fn all_finite(values: &[f64]) -> bool {
+    non_finite_poison(values) == 0.0
+}
+
+#[cfg(test)]
+mod finiteness_tests {
+    use super::*;
+
+    #[test]
+    fn every_position_and_every_kind_of_non_finite_value_is_seen() {
+        for len in 0..11 {
+            let clean: Vec<f64> = (0..len).map(|i| (i as f64 - 4.5) * 1e300).collect();
+            assert!(all_finite(&clean), "len {len}");
+            for at in 0..len {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut v = clean.clone();
+                    v[at] = bad;
+                    assert!(!all_finite(&v), "len {len}, {bad} at {at}");
+                    assert!(non_finite_poison(&v).is_nan());
+                }
+            }
+        }
+    }
+}

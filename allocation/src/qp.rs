@@ -3,8 +3,8 @@
 //! mathematics.
 
 use crate::active_set::{self, Params, StageEnd, View, Work};
-use crate::linalg::{cholesky_solve_in_place, weighted_pinv_into, MAX_N};
-use crate::small::{all_finite, columns, dot, free_gram, map_row, with_small_n, SMALL_N};
+use crate::linalg::{all_finite, cholesky_solve_in_place, weighted_pinv_into, MAX_N};
+use crate::small::{columns, dot, free_gram, map_row, with_small_n, SMALL_N};
 use crate::{AllocError, Bounds, LocalMap, RowState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};

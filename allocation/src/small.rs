@@ -244,17 +244,3 @@ macro_rules! with_small_n {
     };
 }
 pub(crate) use with_small_n;
-
-/// Whether every value is finite: `x · 0` is 0 for a finite x and NaN for NaN or ±∞, so the
-/// four-lane sum (which the compiler vectorizes) is NaN exactly when some value is not finite.
-pub(crate) fn all_finite(values: &[f64]) -> bool {
-    let (chunks, rest) = values.as_chunks::<4>();
-    let mut acc = [0.0f64; 4];
-    for c in chunks {
-        for i in 0..4 {
-            acc[i] += c[i] * 0.0;
-        }
-    }
-    let tail = rest.iter().fold(0.0, |a, &x| a + x * 0.0);
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail == 0.0
-}

@@ -683,16 +683,7 @@ impl Bank {
     /// (`x · 0` is 0 for a finite x and NaN otherwise), so a loop can check every step and
     /// look for the culprit only when there is one.
     pub fn estimates_finite(&self) -> bool {
-        fn poison(values: &[f64]) -> f64 {
-            let (chunks, rest) = values.as_chunks::<4>();
-            let mut acc = [0.0f64; 4];
-            for x in chunks {
-                for q in 0..4 {
-                    acc[q] += x[q] * 0.0;
-                }
-            }
-            rest.iter().fold((acc[0] + acc[1]) + (acc[2] + acc[3]), |a, &x| a + x * 0.0)
-        }
+        use afc_allocation::non_finite_poison as poison;
         let total: f64 = self
             .comps
             .iter()

@@ -3,6 +3,7 @@
 //! pass that allocates nothing unless it fails.
 
 use super::{chi_mean, RunInfo, StepView};
+use afc_allocation::all_finite;
 
 /// A [`RunInfo`] that no recorder can work with, or a setting that does not fit it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -201,24 +202,6 @@ impl StepShape {
         }
         Ok(())
     }
-}
-
-/// Whether every value is finite: `x · 0` is ±0 for a finite x and NaN for NaN or ±∞, so the
-/// sum is NaN exactly when some value is not finite (four lanes, which the compiler vectorizes;
-/// the records of a 299-pattern bank hold ~25 000 numbers a step).
-pub(crate) fn all_finite(values: &[f64]) -> bool {
-    let (chunks, rest) = values.as_chunks::<4>();
-    let mut acc = [0.0f64; 4];
-    for c in chunks {
-        for i in 0..4 {
-            acc[i] += c[i] * 0.0;
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for &x in rest {
-        s += x * 0.0;
-    }
-    !s.is_nan()
 }
 
 #[cfg(test)]
