@@ -170,7 +170,8 @@ pub struct QpAllocator {
     rhs: DVector<f64>,
     local: LocalMap,
     /// the local map of the last exact evaluation is not formed yet ([`Self::local_map`] forms
-    /// it from `map_b`, `map_d` and the solution); its rows are always current
+    /// it from `map_b`, `map_preferred`, `map_shift` and the solution); its rows are always
+    /// current
     map_due: bool,
     /// of the last exact evaluation, for the map formed on request: `B`, `u_p` and
     /// `s = d − r = B_S u_S + B_Fr u_p,Fr`
