@@ -134,35 +134,18 @@ macro_rules! with_robot_sizes {
 /// legs of two), so the per-row kernels unroll; else to the run-time sizes.
 macro_rules! with_failure_sizes {
     ($nf:expr, $nb:expr, $f:ident, $b:ident => $body:expr) => {
-        match ($nf, $nb) {
+        with_failure_sizes!(@arms ($nf, $nb), $f, $b, $body, [1, 2, 3, 4, 5, 6])
+    };
+    (@arms $sizes:expr, $f:ident, $b:ident, $body:expr, [$($k:literal),*]) => {
+        match $sizes {
             (0, _) => {
                 let ($f, $b) = (Fixed::<0>, Fixed::<1>);
                 $body
             }
-            (1, 1) => {
-                let ($f, $b) = (Fixed::<1>, Fixed::<1>);
+            $(($k, 1) => {
+                let ($f, $b) = (Fixed::<$k>, Fixed::<1>);
                 $body
-            }
-            (2, 1) => {
-                let ($f, $b) = (Fixed::<2>, Fixed::<1>);
-                $body
-            }
-            (3, 1) => {
-                let ($f, $b) = (Fixed::<3>, Fixed::<1>);
-                $body
-            }
-            (4, 1) => {
-                let ($f, $b) = (Fixed::<4>, Fixed::<1>);
-                $body
-            }
-            (5, 1) => {
-                let ($f, $b) = (Fixed::<5>, Fixed::<1>);
-                $body
-            }
-            (6, 1) => {
-                let ($f, $b) = (Fixed::<6>, Fixed::<1>);
-                $body
-            }
+            })*
             (nf, nb) => {
                 let ($f, $b) = (nf, nb);
                 $body
