@@ -170,15 +170,14 @@ pub struct MetricsRecorder {
     qp_solves: u64,
     effort_peak: Vec<f64>,
     effort_sq: Vec<f64>,
-    /// per pattern: the extent of each χ_ij (h), θ_ij (h × p), ρ_ij (h × |F|·nb, a row's
-    /// entries per (failed actuator, basis function): `k·nb + b`), folded into ranges per
-    /// column in `summary`
-    chi_extent: Vec<Extent>,
+    /// per pattern, the ranges of its estimate columns `[χ | θ (p) | ρ (|F|·nb)]` as the last
+    /// step seen gives them (the bank's ranges since the run began, [`PatternView::range_lo`]):
+    /// pattern i's `[lo | hi]` at `range_at[i]`, one contiguous array
+    ///
+    /// [`PatternView::range_lo`]: crate::control::PatternView::range_lo
+    ranges: Vec<f64>,
+    range_at: Vec<usize>,
     chi_final: Vec<f64>,
-    theta_extent: Vec<Extent>,
-    rho_extent: Vec<Extent>,
-    /// false once a non-finite estimate was seen (the boxes are checked in `summary`)
-    inside: Vec<bool>,
     rho_boxes: Vec<Vec<(f64, f64)>>,
 }
 
@@ -232,11 +231,9 @@ impl MetricsRecorder {
             qp_solves: 0,
             effort_peak: Vec::new(),
             effort_sq: Vec::new(),
-            chi_extent: Vec::new(),
+            ranges: Vec::new(),
+            range_at: Vec::new(),
             chi_final: Vec::new(),
-            theta_extent: Vec::new(),
-            rho_extent: Vec::new(),
-            inside: Vec::new(),
             rho_boxes,
         }
     }
@@ -293,19 +290,17 @@ impl MetricsRecorder {
             .map(|(i, p)| PatternEstimates {
                 name: p.name.clone(),
                 chi: {
-                    let r = self.chi_extent[i].range();
+                    let r = self.chi_range(i);
                     Range { min: r.0, max: r.1 }
                 },
                 chi_final_mean: self.chi_final[i],
-                theta: self.theta_extent[i]
-                    .columns(info.params)
-                    .into_iter()
-                    .map(|r| Range { min: r.0, max: r.1 })
-                    .collect(),
+                theta: self.theta_ranges(i, info.params).map(|r| Range { min: r.0, max: r.1 }).collect(),
                 rho: if p.failed.is_empty() {
                     None
                 } else {
-                    let all = self.rho_extent[i].range();
+                    let all = self
+                        .rho_ranges(i, info.params)
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| (a.0.min(r.0), a.1.max(r.1)));
                     Some(Range { min: all.0, max: all.1 })
                 },
                 inside_boxes: self.inside_boxes(i, &p.failed, info.basis_len),
@@ -358,80 +353,45 @@ impl MetricsRecorder {
 }
 
 impl MetricsRecorder {
-    /// Whether pattern i's estimates stayed finite and inside their boxes: its ranges inside
-    /// the boxes (an empty range, never widened, is inside).
+    /// Pattern i's range bounds: `(lo, hi)`, each `[χ | θ (p) | ρ]`.
+    fn bounds(&self, i: usize) -> (&[f64], &[f64]) {
+        let (at, end) = (self.range_at[i], self.range_at.get(i + 1).copied().unwrap_or(self.ranges.len()));
+        self.ranges[at..end].split_at((end - at) / 2)
+    }
+
+    /// The range of pattern i's χ (empty, (∞, −∞), before any step).
+    fn chi_range(&self, i: usize) -> (f64, f64) {
+        let (lo, hi) = self.bounds(i);
+        (lo[0], hi[0])
+    }
+
+    /// The range of each of pattern i's θ columns.
+    fn theta_ranges(&self, i: usize, params: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (lo, hi) = self.bounds(i);
+        lo[1..1 + params].iter().copied().zip(hi[1..1 + params].iter().copied())
+    }
+
+    /// The range of each of pattern i's ρ columns (failed actuator k, basis function b at
+    /// `k·nb + b`).
+    fn rho_ranges(&self, i: usize, params: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (lo, hi) = self.bounds(i);
+        lo[1 + params..].iter().copied().zip(hi[1 + params..].iter().copied())
+    }
+
+    /// Whether pattern i's estimates stayed inside their boxes: its ranges inside the boxes
+    /// (an empty range, never widened, is inside). Non-finite estimates never reach a
+    /// recorder: the loop stops the run before it publishes them (`crate::divergence`).
     fn inside_boxes(&self, i: usize, failed: &[usize], basis_len: usize) -> bool {
         let within = |r: (f64, f64), b: (f64, f64)| r.0 >= b.0 && r.1 <= b.1;
-        self.inside[i]
-            && within(self.chi_extent[i].range(), (0.0, 1.0))
-            && self.theta_extent[i]
-                .columns(self.theta_box.len())
-                .iter()
+        within(self.chi_range(i), (0.0, 1.0))
+            && self
+                .theta_ranges(i, self.theta_box.len())
                 .zip(&self.theta_box)
-                .all(|(&r, &b)| within(r, b))
-            && self.rho_extent[i]
-                .columns(failed.len() * basis_len)
-                .iter()
+                .all(|(r, &b)| within(r, b))
+            && self
+                .rho_ranges(i, self.theta_box.len())
                 .enumerate()
-                .all(|(kb, &r)| within(r, self.rho_boxes[failed[kb / basis_len]][kb % basis_len]))
-    }
-}
-
-/// The smallest and largest value seen at each position of a fixed-size slice.
-#[derive(Debug, Clone, Default)]
-struct Extent {
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-}
-
-impl Extent {
-    fn new(len: usize) -> Self {
-        Extent {
-            lo: vec![f64::INFINITY; len],
-            hi: vec![f64::NEG_INFINITY; len],
-        }
-    }
-
-    /// Widens every position to hold `values` (the extent's length); returns NaN if a value
-    /// is NaN or ±∞, else 0. A NaN widens nothing (the poison marks it).
-    fn widen(&mut self, values: &[f64]) -> f64 {
-        let n = values.len().min(self.lo.len());
-        let (lo, hi, values) = (&mut self.lo[..n], &mut self.hi[..n], &values[..n]);
-        let ((lc, lr), (hc, hr), (vc, vr)) = (lo.as_chunks_mut::<4>(), hi.as_chunks_mut::<4>(), values.as_chunks::<4>());
-        let mut poison = [0.0f64; 4];
-        for ((l, h), x) in lc.iter_mut().zip(hc.iter_mut()).zip(vc) {
-            for q in 0..4 {
-                l[q] = if x[q] < l[q] { x[q] } else { l[q] };
-                h[q] = if x[q] > h[q] { x[q] } else { h[q] };
-                poison[q] += x[q] * 0.0;
-            }
-        }
-        for ((l, h), &x) in lr.iter_mut().zip(hr.iter_mut()).zip(vr) {
-            *l = if x < *l { x } else { *l };
-            *h = if x > *h { x } else { *h };
-            poison[0] += x * 0.0;
-        }
-        (poison[0] + poison[1]) + (poison[2] + poison[3])
-    }
-
-    /// The range over every position (empty, (∞, −∞), if nothing was seen).
-    fn range(&self) -> (f64, f64) {
-        let lo = self.lo.iter().fold(f64::INFINITY, |a, &x| a.min(x));
-        let hi = self.hi.iter().fold(f64::NEG_INFINITY, |a, &x| a.max(x));
-        (lo, hi)
-    }
-
-    /// The range of each column when the slice is rows of `width` numbers.
-    fn columns(&self, width: usize) -> Vec<(f64, f64)> {
-        let mut out = vec![(f64::INFINITY, f64::NEG_INFINITY); width];
-        if width > 0 {
-            for (lo, hi) in self.lo.chunks_exact(width).zip(self.hi.chunks_exact(width)) {
-                for (r, (&l, &h)) in out.iter_mut().zip(lo.iter().zip(hi)) {
-                    *r = (r.0.min(l), r.1.max(h));
-                }
-            }
-        }
-        out
+                .all(|(kb, r)| within(r, self.rho_boxes[failed[kb / basis_len]][kb % basis_len]))
     }
 }
 
@@ -446,16 +406,14 @@ impl Recorder for MetricsRecorder {
         self.effort_sq = vec![0.0; info.actuators];
         let np = info.patterns.len();
         self.chi_final = vec![0.0; np];
-        let extents = |width: &dyn Fn(&crate::record::PatternInfo) -> usize| -> Vec<Extent> {
-            info.patterns
-                .iter()
-                .map(|pat| Extent::new(pat.healthy.len() * width(pat)))
-                .collect()
-        };
-        self.chi_extent = extents(&|_| 1);
-        self.theta_extent = extents(&|_| info.params);
-        self.rho_extent = extents(&|pat| pat.failed.len() * info.basis_len);
-        self.inside = vec![true; np];
+        self.range_at.clear();
+        self.ranges.clear();
+        for pat in &info.patterns {
+            let width = 1 + info.params + pat.failed.len() * info.basis_len;
+            self.range_at.push(self.ranges.len());
+            self.ranges.extend(std::iter::repeat_n(f64::INFINITY, width));
+            self.ranges.extend(std::iter::repeat_n(f64::NEG_INFINITY, width));
+        }
         self.info = Some(info.clone());
         Ok(())
     }
@@ -498,63 +456,22 @@ impl Recorder for MetricsRecorder {
             }
         }
         self.at_limit += at_limit as u64;
-        // Extents only (folded into ranges and checked against the boxes in `summary`): an
-        // elementwise min/max the compiler vectorizes. `poison` turns NaN on any NaN or ±∞.
-        for (i, pv) in v.patterns.iter().enumerate() {
-            let poison = self.chi_extent[i].widen(pv.chi) + self.theta_extent[i].widen(pv.theta) + self.rho_extent[i].widen(pv.rho);
-            self.chi_final[i] = chi_mean(pv.chi);
-            if poison.is_nan() {
-                self.inside[i] = false;
+        // The ranges are the bank's, kept by its laws as they write the estimates: a copy of
+        // a few numbers a pattern, where a scan of every estimate (~30 000 for 299 patterns,
+        // hundreds of small arrays out of cache) cost a tenth of a step.
+        for ((pv, &at), mean) in v.patterns.iter().zip(&self.range_at).zip(self.chi_final.iter_mut()) {
+            let width = pv.range_lo.len();
+            if let Some(bounds) = self.ranges.get_mut(at..at + 2 * width) {
+                let (lo, hi) = bounds.split_at_mut(width);
+                lo.copy_from_slice(pv.range_lo);
+                hi.iter_mut().zip(pv.range_hi).for_each(|(h, &x)| *h = x);
             }
+            *mean = chi_mean(pv.chi);
         }
         Ok(())
     }
 
     fn finish(&mut self) -> Result<(), RecordError> {
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::Extent;
-
-    /// The extents, folded per column, give the ranges of a plain per-value min/max over every
-    /// step, and any NaN or ±∞ poisons the step it is in.
-    #[test]
-    fn extents_fold_into_the_ranges_of_a_plain_scan() {
-        let mut x = 0.37f64;
-        let mut next = move || {
-            x = (x * 997.0 + 0.123).fract();
-            (x - 0.5) * 40.0
-        };
-        for width in 1..=10 {
-            for rows in [0, 1, 3, 4, 7, 12, 13] {
-                let mut want = vec![(f64::INFINITY, f64::NEG_INFINITY); width];
-                let mut ext = Extent::new(rows * width);
-                for _step in 0..5 {
-                    let values: Vec<f64> = (0..rows * width).map(|_| next()).collect();
-                    for row in values.chunks_exact(width) {
-                        for (r, &v) in want.iter_mut().zip(row) {
-                            *r = (r.0.min(v), r.1.max(v));
-                        }
-                    }
-                    assert_eq!(ext.widen(&values), 0.0);
-                    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-                        if let Some(last) = values.len().checked_sub(1) {
-                            let mut poisoned = values.clone();
-                            poisoned[last / 2] = bad;
-                            let mut other = Extent::new(rows * width);
-                            assert!(other.widen(&poisoned).is_nan(), "width {width}, {rows} rows, {bad}");
-                        }
-                    }
-                }
-                assert_eq!(ext.columns(width), want, "width {width}, {rows} rows");
-                let all = want
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| (a.0.min(r.0), a.1.max(r.1)));
-                assert_eq!(ext.range(), all);
-            }
-        }
     }
 }

@@ -237,6 +237,8 @@ impl Simulation {
             failure_reported: vec![0; self.schedule.events.len()],
         };
         let mut sig = FamilySignals::zeros(n, m, p);
+        // the estimates' ranges the recorders see are this run's
+        self.bank.restart_ranges();
         let mut views_store: Vec<PatternView<'static>> = Vec::with_capacity(self.bank.len());
         for r in recorders.iter_mut() {
             r.begin(info)?;

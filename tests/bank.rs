@@ -301,3 +301,83 @@ fn lyapunov_function_decreases_backstepping_u2_locked() {
         20.0,
     );
 }
+
+/// Per pattern, the plain per-column min/max of every estimate a recorder was shown, and the
+/// ranges the last step it was shown carried.
+#[derive(Default)]
+struct RangeScan {
+    plain: Vec<(Vec<f64>, Vec<f64>)>,
+    last: Vec<(Vec<f64>, Vec<f64>)>,
+}
+impl Recorder for RangeScan {
+    fn begin(&mut self, _: &RunInfo) -> Result<(), RecordError> {
+        Ok(())
+    }
+    fn step(&mut self, v: &StepView<'_>) -> Result<(), RecordError> {
+        self.plain.resize_with(v.patterns.len(), Default::default);
+        self.last.resize_with(v.patterns.len(), Default::default);
+        for ((p, (lo, hi)), last) in v.patterns.iter().zip(&mut self.plain).zip(&mut self.last) {
+            let h = p.chi.len();
+            let (np, nr) = (p.theta.len() / h, p.rho.len() / h);
+            let width = 1 + np + nr;
+            lo.resize(width, f64::INFINITY);
+            hi.resize(width, f64::NEG_INFINITY);
+            for r in 0..h {
+                let row = std::iter::once(p.chi[r])
+                    .chain(p.theta[r * np..(r + 1) * np].iter().copied())
+                    .chain(p.rho[r * nr..(r + 1) * nr].iter().copied());
+                for (c, x) in row.enumerate() {
+                    lo[c] = lo[c].min(x);
+                    hi[c] = hi[c].max(x);
+                }
+            }
+            *last = (p.range_lo.to_vec(), p.range_hi.to_vec());
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), RecordError> {
+        Ok(())
+    }
+}
+
+/// The ranges the bank keeps in its laws' pass are, at every step, the plain per-column
+/// min/max of every estimate published so far, and the summary reports them: with
+/// failures, ρ columns of one and of several basis functions, fixed and QP banks, and
+/// estimates that move (their ranges are not their initial values).
+#[test]
+fn estimate_ranges_are_those_of_every_published_estimate() {
+    for (name, mode) in [
+        ("ch6_lock_in_place_rate_limited", AllocationMode::Qp),
+        ("ch6_square_wave_basis", AllocationMode::Fixed),
+        ("ch8_leg_units", AllocationMode::Qp),
+    ] {
+        let mut sc = scenario(name, &[]);
+        if name.starts_with("ch8") {
+            // (the failures and the mass change moved from 50 s to 0.3 s, 1 s in all)
+            sc.file.failures.iter_mut().for_each(|f| f.start = 0.3);
+            sc.file.parameter_changes.iter_mut().for_each(|c| c.time = 0.3);
+            sc.file.simulation.duration = 1.0;
+            sc.revalidate().unwrap();
+        }
+        let mut built = build(&sc, mode);
+        let mut scan = RangeScan::default();
+        built.simulation.run(&built.info, &mut [&mut scan, &mut built.metrics]).unwrap();
+        let summary = built.metrics.summary(built.patterns_left_out.clone());
+        let mut moved = 0;
+        for (i, ((plain, last), est)) in scan.plain.iter().zip(&scan.last).zip(&summary.estimates).enumerate() {
+            assert_eq!((&plain.0, &plain.1), (&last.0, &last.1), "{name} {mode:?} pattern {i}");
+            let np = est.theta.len();
+            assert_eq!((est.chi.min, est.chi.max), (plain.0[0], plain.1[0]), "{name} pattern {i}: χ");
+            for (l, r) in est.theta.iter().enumerate() {
+                assert_eq!((r.min, r.max), (plain.0[1 + l], plain.1[1 + l]), "{name} pattern {i}: θ column {l}");
+            }
+            if let Some(r) = &est.rho {
+                let lo = plain.0[1 + np..].iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = plain.1[1 + np..].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                assert_eq!((r.min, r.max), (lo, hi), "{name} pattern {i}: ρ");
+            }
+            moved += plain.0.iter().zip(&plain.1).filter(|(lo, hi)| lo < hi).count();
+        }
+        assert!(moved > 0, "{name}: no estimate moved");
+    }
+}

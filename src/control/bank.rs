@@ -70,6 +70,12 @@
 //! `B` in place; the QP's null-space part is `n = τ − W⁻¹B_Hᵀ (G⁻¹ d)`, one more solve. The
 //! Gram matrix, its factor and its rank test are those of the allocator's `pinv` map.
 //!
+//! **Ranges and finiteness.** The laws' pass also widens, per compensator, the range of each
+//! estimate column `[χ | θ | ρ]` over the values it writes, and notes a NaN (after the clamp
+//! onto a finite box the only non-finite value left). The loop's finiteness check and the
+//! metrics' ranges read these, instead of passing over the ~30 000 estimates of a 299-pattern
+//! bank twice more every step (hundreds of small arrays that are out of cache by then).
+//!
 //! The limits bind the *total* command, so the compensators allocate in turn, most likely
 //! pattern first (largest mean χ, with a hysteresis of 0.02 so near-ties do not swap places
 //! every step), each into the room the earlier ones
@@ -295,6 +301,11 @@ pub struct PatternView<'a> {
     pub rows: &'a [RowState],
     /// this compensator's command on its healthy rows
     pub command: &'a [f64],
+    /// the smallest and largest value each column of the estimates has taken since the run
+    /// began, this step's included: columns `[χ | θ (p) | ρ (|F|·basis_len, as in a row of
+    /// `rho`)]`, one entry each
+    pub range_lo: &'a [f64],
+    pub range_hi: &'a [f64],
 }
 
 /// What one control step cost and did.
@@ -406,6 +417,13 @@ pub struct Bank {
     allocation: Allocation,
     /// g_j = e_aᵀ b_j per actuator (m), scratch of [`Bank::adapt`]
     gains: Vec<f64>,
+    /// the range of every estimate column since the run began ([`PatternView::range_lo`]),
+    /// widened by the laws as they write the estimates: compensator i's `[lo | hi]` (each
+    /// `range_width` long) at `range_at[i]`, one contiguous array for the whole bank
+    ranges: Vec<f64>,
+    range_at: Vec<usize>,
+    /// every estimate is finite (kept by the laws' pass, see [`Bank::estimates_finite`])
+    finite: bool,
 }
 
 /// The fixed allocator of one pattern, with the rule's actuator numbers (1-based, global)
@@ -623,8 +641,18 @@ impl Bank {
             comps,
             allocation,
             gains: vec![0.0; m],
+            ranges: Vec::new(),
+            range_at: Vec::new(),
+            finite: true,
         };
         bank.project_all();
+        let mut at = 0;
+        for c in &bank.comps {
+            bank.range_at.push(at);
+            at += 2 * c.range_width();
+        }
+        bank.ranges = vec![0.0; at];
+        bank.restart_ranges();
         Ok(bank)
     }
 
@@ -653,26 +681,41 @@ impl Bank {
     /// χ, θ (row-major h×p), ρ (row-major h×(nf·nb)), allocation rows and command of pattern i.
     pub fn view(&self, i: usize) -> PatternView<'_> {
         let c = &self.comps[i];
+        let (range_lo, range_hi) = self.ranges[self.range_at[i]..][..2 * c.range_width()].split_at(c.range_width());
         PatternView {
             chi: c.chi.as_slice(),
             theta: c.theta.as_slice(),
             rho: c.rho.as_slice(),
             rows: &c.map.rows,
             command: c.command.as_slice(),
+            range_lo,
+            range_hi,
         }
     }
 
-    /// Whether every estimate (χ, θ, ρ of every compensator) is finite: one branch-free pass
-    /// (`x · 0` is 0 for a finite x and NaN otherwise), so a loop can check every step and
-    /// look for the culprit only when there is one.
+    /// Whether every estimate (χ, θ, ρ of every compensator) is finite. The laws keep this as
+    /// they write the estimates ([`Bank::adapt`]; a clamp onto a finite box leaves only NaN
+    /// to find), so a loop can check every step for free and look for the culprit only when
+    /// there is one.
     pub fn estimates_finite(&self) -> bool {
+        self.finite
+    }
+
+    /// Starts the estimates' ranges afresh at their current values (a run's first step; also
+    /// after [`Bank::set_nominal_estimates`]), and checks every estimate is finite: one
+    /// branch-free pass (`x · 0` is 0 for a finite x and NaN otherwise).
+    pub fn restart_ranges(&mut self) {
         use afc_allocation::non_finite_poison as poison;
-        let total: f64 = self
-            .comps
-            .iter()
-            .map(|c| poison(c.chi.as_slice()) + poison(c.theta.as_slice()) + poison(c.rho.as_slice()))
-            .sum();
-        total == 0.0
+        let mut total = 0.0;
+        for (c, &at) in self.comps.iter().zip(&self.range_at) {
+            let w = c.range_width();
+            let (lo, hi) = self.ranges[at..][..2 * w].split_at_mut(w);
+            lo.fill(f64::INFINITY);
+            hi.fill(f64::NEG_INFINITY);
+            c.widen_ranges(lo, hi);
+            total += poison(c.chi.as_slice()) + poison(c.theta.as_slice()) + poison(c.rho.as_slice());
+        }
+        self.finite = total == 0.0;
     }
 
     /// The boxes the estimates stay in (the known boxes widened to contain 0).
@@ -699,6 +742,7 @@ impl Bank {
                 }
             }
         }
+        self.restart_ranges();
     }
 
     /// Computes the bank's total command `tau_c` (m) for the signals at time t.
@@ -729,7 +773,8 @@ impl Bank {
         Ok(stats)
     }
     /// One Euler step of the adaptive laws with the regressors of the last [`Bank::command`],
-    /// followed by the projection (clamp) onto the boxes.
+    /// followed by the projection (clamp) onto the boxes; in the same pass, the ranges of the
+    /// estimates widen to hold the new values and their finiteness is checked.
     pub fn adapt(&mut self, sig: &FamilySignals) {
         let dt = self.config.sample_period;
         let (gc, gt, gr) = (self.config.gamma_chi, self.config.gamma_theta, self.config.gamma_rho);
@@ -742,13 +787,21 @@ impl Bank {
         let boxes = &self.boxes;
         let gains = &self.gains;
         let rates = (dt * gc, dt * gt, dt * gr);
+        let mut nan = false;
+        let mut ranges = &mut self.ranges[..];
         for c in self.comps.iter_mut() {
             let nf = c.pattern.failed.len();
+            let w = c.range_width();
+            let (mine, rest) = std::mem::take(&mut ranges).split_at_mut(2 * w);
+            ranges = rest;
+            let range = mine.split_at_mut(w);
             // unrolled as the row kernel is (`Compensator::evaluate_rows`)
-            with_robot_sizes!(n, p, _N, P => with_failure_sizes!(nf, nb, failed, basis => {
-                c.adapt_rows(Fixed::<P>, failed, basis, gains, rates, &boxes.theta)
-            }), _ => c.adapt_rows(p, nf, nb, gains, rates, &boxes.theta));
+            nan |= with_robot_sizes!(n, p, _N, P => with_failure_sizes!(nf, nb, failed, basis => {
+                c.adapt_rows(Fixed::<P>, failed, basis, gains, rates, &boxes.theta, range)
+            }), _ => c.adapt_rows(p, nf, nb, gains, rates, &boxes.theta, range));
         }
+        // (sticky: a NaN the laws skip because its row's g is 0 is still there)
+        self.finite &= !nan;
     }
 
     fn project_all(&mut self) {
@@ -1027,6 +1080,26 @@ impl Size for usize {
 /// Columns of S = [w₀ | Y | B_F] the row kernel keeps on the stack.
 const K_MAX: usize = 24;
 
+/// `min(a, x)` for a range's lower bound: a NaN x leaves it (the finiteness check reports it).
+#[inline(always)]
+fn range_min(a: f64, x: f64) -> f64 {
+    if x < a {
+        x
+    } else {
+        a
+    }
+}
+
+/// `max(a, x)` for a range's upper bound: a NaN x leaves it.
+#[inline(always)]
+fn range_max(a: f64, x: f64) -> f64 {
+    if x > a {
+        x
+    } else {
+        a
+    }
+}
+
 /// `x` clamped to the box `(lo, hi)` (`lo ≤ hi`, checked in [`Bank::new`]). A NaN stays NaN,
 /// so the loop's divergence check sees it. (`f64::clamp` asserts `lo ≤ hi` on every call.)
 #[inline(always)]
@@ -1040,10 +1113,48 @@ fn clamp(x: f64, (lo, hi): (f64, f64)) -> f64 {
 }
 
 impl Compensator {
+    /// Entries of each of this compensator's range bounds: `[χ | θ (p) | ρ (|F|·nb)]`.
+    fn range_width(&self) -> usize {
+        1 + self.theta.nrows() + self.rho.nrows()
+    }
+
+    /// Widens `lo`/`hi` ([`Compensator::range_width`] each) to hold the current estimates.
+    fn widen_ranges(&self, lo: &mut [f64], hi: &mut [f64]) {
+        let (p, w) = (self.theta.nrows(), self.rho.nrows());
+        let columns = [
+            (self.chi.as_slice(), 1, 0),
+            (self.theta.as_slice(), p, 1),
+            (self.rho.as_slice(), w, 1 + p),
+        ];
+        for (values, width, at) in columns {
+            if width == 0 {
+                continue;
+            }
+            for row in values.chunks_exact(width) {
+                for (c, &x) in row.iter().enumerate() {
+                    lo[at + c] = range_min(lo[at + c], x);
+                    hi[at + c] = range_max(hi[at + c], x);
+                }
+            }
+        }
+    }
+
     /// One Euler step of the laws for every row, each followed by its clamp (the projection is
     /// elementwise, so this equals the update of every row followed by the clamp of every row).
-    /// `rates` = (T_s γ_χ, T_s γ_θ, T_s γ_ρ); `gains[j]` = e_aᵀ b_j.
-    fn adapt_rows(&mut self, p: impl Size, nf: impl Size, nb: impl Size, gains: &[f64], rates: (f64, f64, f64), theta_box: &[(f64, f64)]) {
+    /// `rates` = (T_s γ_χ, T_s γ_θ, T_s γ_ρ); `gains[j]` = e_aᵀ b_j. Widens `range` (lo, hi;
+    /// [`Compensator::range_width`] each) to hold the new values; returns whether one is NaN
+    /// (after a clamp onto a finite box, the only non-finite value left).
+    #[allow(clippy::too_many_arguments)]
+    fn adapt_rows(
+        &mut self,
+        p: impl Size,
+        nf: impl Size,
+        nb: impl Size,
+        gains: &[f64],
+        rates: (f64, f64, f64),
+        theta_box: &[(f64, f64)],
+        range: (&mut [f64], &mut [f64]),
+    ) -> bool {
         let (p, nf, nb) = (p.get(), nf.get(), nb.get());
         let (rc, rt, rr) = rates;
         let w = nf * nb;
@@ -1051,41 +1162,57 @@ impl Compensator {
         let (rho_box, fvals) = (&self.rho_box[..w], &self.fvals[..w]);
         let (chi, theta, rho) = (self.chi.as_mut_slice(), self.theta.as_mut_slice(), self.rho.as_mut_slice());
         let healthy = &self.pattern.healthy;
+        // the bounds of each column in registers while the rows pass (K_MAX ≥ 1 + p + w)
+        let (range_lo, range_hi) = (&mut range.0[..1 + p + w], &mut range.1[..1 + p + w]);
+        let (mut lo, mut hi) = ([0.0f64; K_MAX], [0.0f64; K_MAX]);
+        lo[..1 + p + w].copy_from_slice(range_lo);
+        hi[..1 + p + w].copy_from_slice(range_hi);
+        let mut nan = false;
         // One pass per estimate, each over exact-size rows (no index checks inside); a row whose
-        // actuator has g = 0 does not move.
+        // actuator has g = 0 does not move (and is inside the range already).
         for ((x, &m), &j) in chi.iter_mut().zip(&self.mu).zip(healthy) {
             let g = gains[j];
             if g != 0.0 {
                 *x = clamp(*x - rc * g * m, (0.0, 1.0));
+                (lo[0], hi[0]) = (range_min(lo[0], *x), range_max(hi[0], *x));
+                nan |= x.is_nan();
             }
         }
         if p > 0 {
+            let (lo, hi) = (&mut lo[1..1 + p], &mut hi[1..1 + p]);
             for ((th, eta), &j) in theta.chunks_exact_mut(p).zip(self.eta.chunks_exact(p)).zip(healthy) {
                 let g = gains[j];
                 if g != 0.0 {
-                    for ((t, &e), &bx) in th.iter_mut().zip(eta).zip(theta_box) {
-                        *t = clamp(*t - rt * g * e, bx);
+                    for l in 0..p {
+                        let t = clamp(th[l] - rt * g * eta[l], theta_box[l]);
+                        th[l] = t;
+                        (lo[l], hi[l]) = (range_min(lo[l], t), range_max(hi[l], t));
+                        nan |= t.is_nan();
                     }
                 }
             }
         }
         if w > 0 {
+            let (lo, hi) = (&mut lo[1 + p..1 + p + w], &mut hi[1 + p..1 + p + w]);
             for ((rh, phi), &j) in rho.chunks_exact_mut(w).zip(self.phi.chunks_exact(nf)).zip(healthy) {
                 let g = gains[j];
                 if g != 0.0 {
-                    for ((rk, (bk, fk)), &ph) in rh
-                        .chunks_exact_mut(nb)
-                        .zip(rho_box.chunks_exact(nb).zip(fvals.chunks_exact(nb)))
-                        .zip(phi)
-                    {
-                        let step = rr * g * ph;
-                        for ((x, &bx), &f) in rk.iter_mut().zip(bk).zip(fk) {
-                            *x = clamp(*x - step * f, bx);
+                    for k in 0..nf {
+                        let step = rr * g * phi[k];
+                        for b in 0..nb {
+                            let e = k * nb + b;
+                            let x = clamp(rh[e] - step * fvals[e], rho_box[e]);
+                            rh[e] = x;
+                            (lo[e], hi[e]) = (range_min(lo[e], x), range_max(hi[e], x));
+                            nan |= x.is_nan();
                         }
                     }
                 }
             }
         }
+        range_lo.copy_from_slice(&lo[..1 + p + w]);
+        range_hi.copy_from_slice(&hi[..1 + p + w]);
+        nan
     }
 
     /// The basis values of the failed actuators at t.

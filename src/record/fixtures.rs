@@ -110,6 +110,9 @@ impl OwnedStep {
                         })
                         .collect(),
                     command: (0..h).map(|r| r as f64 - 0.25 * s).collect(),
+                    // (the ranges since the run began: only the metrics read them)
+                    range_lo: Vec::new(),
+                    range_hi: Vec::new(),
                 }
             })
             .collect();

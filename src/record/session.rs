@@ -292,6 +292,8 @@ pub(super) struct OwnedPattern {
     pub(super) rho: Vec<f64>,
     pub(super) rows: Vec<RowState>,
     pub(super) command: Vec<f64>,
+    pub(super) range_lo: Vec<f64>,
+    pub(super) range_hi: Vec<f64>,
 }
 
 fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
@@ -301,7 +303,7 @@ fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
 
 impl OwnedStep {
     /// Copies `view`, reusing the buffers (no allocation once they have grown); without
-    /// `detail`, of the patterns only χ (θ, ρ, rows and commands are left empty).
+    /// `detail`, of the patterns only χ (θ, ρ, rows, commands and ranges are left empty).
     fn copy_from(&mut self, view: &StepView<'_>, detail: bool) {
         self.step = view.step;
         self.t = view.t;
@@ -323,6 +325,8 @@ impl OwnedStep {
                 copy_into(&mut dst.rho, src.rho);
                 copy_into(&mut dst.rows, src.rows);
                 copy_into(&mut dst.command, src.command);
+                copy_into(&mut dst.range_lo, src.range_lo);
+                copy_into(&mut dst.range_hi, src.range_hi);
             }
         }
     }
@@ -338,6 +342,8 @@ impl OwnedStep {
                 rho: &p.rho,
                 rows: &p.rows,
                 command: &p.command,
+                range_lo: &p.range_lo,
+                range_hi: &p.range_hi,
             })
             .collect();
         f(&StepView {
