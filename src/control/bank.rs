@@ -851,7 +851,13 @@ impl QpBank {
         // with (nearly) equal χ would otherwise swap places from step to step, and the room each
         // gets — hence the command — would chatter.
         for (m, c) in self.mean_chi.iter_mut().zip(comps.iter()) {
-            *m = c.chi.mean();
+            // (nalgebra's `mean`, summed in the same order, without its strided iterator)
+            let chi = c.chi.as_slice();
+            *m = if chi.is_empty() {
+                0.0
+            } else {
+                chi.iter().fold(0.0, |a, &x| a + x) / chi.len() as f64
+            };
         }
         for i in 1..self.order.len() {
             let mut k = i;
@@ -1183,10 +1189,9 @@ impl Compensator {
             for ((th, eta), &j) in theta.chunks_exact_mut(p).zip(self.eta.chunks_exact(p)).zip(healthy) {
                 let g = gains[j];
                 if g != 0.0 {
-                    for l in 0..p {
-                        let t = clamp(th[l] - rt * g * eta[l], theta_box[l]);
-                        th[l] = t;
-                        (lo[l], hi[l]) = (range_min(lo[l], t), range_max(hi[l], t));
+                    for ((t, &e), (&bx, (lo, hi))) in th.iter_mut().zip(eta).zip(theta_box.iter().zip(lo.iter_mut().zip(hi.iter_mut()))) {
+                        *t = clamp(*t - rt * g * e, bx);
+                        (*lo, *hi) = (range_min(*lo, *t), range_max(*hi, *t));
                         nan |= t.is_nan();
                     }
                 }
@@ -1197,13 +1202,16 @@ impl Compensator {
             for ((rh, phi), &j) in rho.chunks_exact_mut(w).zip(self.phi.chunks_exact(nf)).zip(healthy) {
                 let g = gains[j];
                 if g != 0.0 {
-                    for k in 0..nf {
-                        let step = rr * g * phi[k];
-                        for b in 0..nb {
-                            let e = k * nb + b;
-                            let x = clamp(rh[e] - step * fvals[e], rho_box[e]);
-                            rh[e] = x;
-                            (lo[e], hi[e]) = (range_min(lo[e], x), range_max(hi[e], x));
+                    let bounds = lo.chunks_exact_mut(nb).zip(hi.chunks_exact_mut(nb));
+                    for ((rk, (bk, fk)), (&ph, (lo, hi))) in rh
+                        .chunks_exact_mut(nb)
+                        .zip(rho_box.chunks_exact(nb).zip(fvals.chunks_exact(nb)))
+                        .zip(phi.iter().zip(bounds))
+                    {
+                        let step = rr * g * ph;
+                        for (((x, &bx), &f), (lo, hi)) in rk.iter_mut().zip(bk).zip(fk).zip(lo.iter_mut().zip(hi.iter_mut())) {
+                            *x = clamp(*x - step * f, bx);
+                            (*lo, *hi) = (range_min(*lo, *x), range_max(*hi, *x));
                             nan |= x.is_nan();
                         }
                     }
