@@ -139,3 +139,37 @@ fn rate_limited_qp_moves_the_total_command_within_the_rate_box() {
         assert!(!clipped || (100.0..101.0).contains(t), "clipped at t = {t}");
     }
 }
+
+/// With rate limits the QP bank scales the compensators' changes back together where the
+/// total's change would leave the rate box, so the most likely compensator may use the whole
+/// rate budget: over the whole run it tracks no worse than the fixed bank, whose clipping
+/// the plant absorbs, loses less force to clipping (only while a recovered actuator slews from
+/// its locked value), and no solve falls back.
+#[test]
+fn rate_limited_qp_tracks_no_worse_than_the_fixed_bank() {
+    let name = "ch6_lock_in_place_rate_limited";
+    let fixed = run(name, AllocationMode::Fixed);
+    let qp = run(name, AllocationMode::Qp);
+    assert!(fixed.saturation_fraction > 0.0, "{name}: the fixed bank must meet the limits");
+    assert!(
+        qp.tracking.rms <= fixed.tracking.rms,
+        "{name}: QP rms {} > fixed {}",
+        qp.tracking.rms,
+        fixed.tracking.rms
+    );
+    assert!(
+        qp.tracking.peak <= fixed.tracking.peak,
+        "{name}: QP peak {} > fixed {}",
+        qp.tracking.peak,
+        fixed.tracking.peak
+    );
+    assert!(
+        qp.force_error_rms < fixed.force_error_rms && qp.saturation_fraction < fixed.saturation_fraction,
+        "{name}: QP lost {} on {} of the steps vs fixed {} on {}",
+        qp.force_error_rms,
+        qp.saturation_fraction,
+        fixed.force_error_rms,
+        fixed.saturation_fraction
+    );
+    assert_eq!(qp.solver_fallbacks, 0, "{name}: fallbacks");
+}

@@ -9,9 +9,9 @@
 //! errors near zero are compared to 1e-6 of the run's peak error instead. Not asserted:
 //! `ch7_constant_failure_limited`, where the runs part by 2.4e-3 in the RMS error of the
 //! segment after the failure (2.227e-3 against 2.221e-3 m) and by 15 % in a final error of
-//! 4e-7 m; and `ch6_lock_in_place_rate_limited`, where the two runs part by 0.7 % in RMS error (3.259 against 3.235), and Clarabel
-//! alone fails (a counted fallback) on a few of its solves where the fast path does not — the
-//! rate-limited QP bank is the open problem the README's rate-limit section describes.
+//! 4e-7 m. (`ch6_lock_in_place_rate_limited` parted by 0.7 % while each compensator had a
+//! fixed share of the rate budget; since the bank scales the total's change instead, its two
+//! full-length runs are bit-identical, and it is checked below.)
 //!
 //! Each scenario is cut 5 s after its first failure starts (the full-length comparison is
 //! `python3 tools/solver_agreement.py`, see README): that window holds the first steps at which
@@ -119,6 +119,7 @@ fn auto_and_clarabel_agree_ch5_limited() {
 fn auto_and_clarabel_agree_ch6_limited() {
     check("ch6_lock_in_place_limited");
     check("ch6_lock_in_place_limited_uniform");
+    check("ch6_lock_in_place_rate_limited");
 }
 
 #[test]

@@ -22,8 +22,9 @@
 //! ```
 //!
 //! `W = diag(w)` with `w > 0`, `u_p` the preferred effort, `ξ` a slack that keeps the problem
-//! feasible for every demand. The box is the actuator limits, intersected with the rate box
-//! `[u_last − r·Δt, u_last + r·Δt]` when rate limits are configured ([`limit_and_rate_box`]).
+//! feasible for every demand. The box is whatever the caller gives: the actuator limits, or the
+//! room a caller leaves, possibly intersected with a rate box `[u_last − r·Δt, u_last + r·Δt]`
+//! ([`limit_and_rate_box`]).
 //!
 //! **Solution semantics.** With active set `S` (actuators at a bound, values `u_S`) and free set
 //! `Fr`, the minimizer restricted to `Fr` is affine in the demand:

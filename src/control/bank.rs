@@ -80,17 +80,17 @@
 //! pattern first (largest mean χ, with a hysteresis of 0.02 so near-ties do not swap places
 //! every step), each into the room the earlier ones
 //! left: `[τ_min − Σ_earlier, τ_max − Σ_earlier]`. Rate limits bind the change of the total:
-//! each of the N compensators may move its own command by at most `r T_s / N` per step (a box
-//! around its previous command, intersected with its room), so the total moves by at most
-//! `r T_s` and the plant's rate limiter never has to act.
+//! once every compensator has allocated, where the total's change `Δ_j = Σ_i (u_ij − u_ij,prev)`
+//! exceeds `r_j T_s`, every compensator's change on actuator j is scaled by the same
+//! `r_j T_s / |Δ_j|`. The total then moves by exactly what the plant's rate limiter would have
+//! let through, stays a convex combination of two totals inside the limits (so inside them
+//! too), and the plant never has to act; the most likely compensator may use the whole rate
+//! budget when the others do not move.
 
 use super::AllocationMode;
 use super::{FamilySignals, Pattern};
 use crate::failures::Basis;
-use afc_allocation::{
-    limit_and_rate_box, AllocError, Bounds, BoxPriority, FixedAllocator, FixedRule, GramFactor, LocalMap, QpAllocator, QpSettings,
-    RowState, SolvePath,
-};
+use afc_allocation::{AllocError, Bounds, FixedAllocator, FixedRule, GramFactor, LocalMap, QpAllocator, QpSettings, RowState, SolvePath};
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
 
@@ -361,6 +361,9 @@ struct QpBank {
     interior_shortcut: bool,
     /// mean χ per compensator at this step (scratch of the ordering)
     mean_chi: Vec<f64>,
+    /// the total command's change and its scale per actuator (m; scratch of the rate limit)
+    rate_change: Vec<f64>,
+    rate_scale: Vec<f64>,
 }
 
 /// One compensator's QP allocator and its scratch.
@@ -580,6 +583,8 @@ impl Bank {
                         && *rows == QpRows::Solution
                         && settings.solver == afc_allocation::SolverChoice::Auto,
                     mean_chi: vec![0.0; patterns.len()],
+                    rate_change: vec![0.0; m],
+                    rate_scale: vec![1.0; m],
                 }))
             }
         };
@@ -823,16 +828,12 @@ impl Bank {
     }
 }
 
-/// Compensator `c` has allocated: its command is gone from the room, and (with rate limits)
-/// it becomes its previous command.
-fn take_room(room: &mut Bounds, c: &Compensator, last_command: Option<&mut DVector<f64>>) {
+/// Compensator `c` has allocated: its command is gone from the room.
+fn take_room(room: &mut Bounds, c: &Compensator) {
     let (lower, upper) = (room.lower.as_mut_slice(), room.upper.as_mut_slice());
     for (&j, &u) in c.pattern.healthy.iter().zip(c.command.as_slice()) {
         lower[j] -= u;
         upper[j] -= u;
-    }
-    if let Some(last) = last_command {
-        last.copy_from(&c.command);
     }
 }
 
@@ -867,18 +868,17 @@ impl QpBank {
             }
         }
         // The room starts as the position limits; every compensator allocates into what the
-        // earlier ones left. Rate limits bind each compensator's change: with N compensators
-        // each may move by r·T_s/N per step, so the bank's total moves by at most r·T_s.
+        // earlier ones left. Rate limits bind the change of the total: after every compensator
+        // has allocated, the changes are scaled back together ([`QpBank::limit_total_rate`]).
         self.room.lower.copy_from(&self.limits.lower);
         self.room.upper.copy_from(&self.limits.upper);
-        let rate_share = sample_period / comps.len() as f64;
         for &i in &self.order {
             let c = &mut comps[i];
             let QpCompensator {
                 qp,
                 unconstrained,
                 pin_rows,
-                last_command,
+                last_command: _,
                 null,
             } = &mut self.comps[i];
             // Pass 1: the rows of the unconstrained map, the demand d = B_H τ_unc, and the
@@ -893,14 +893,11 @@ impl QpBank {
             for (r, &j) in c.pattern.healthy.iter().enumerate() {
                 let (mut lo, mut hi) = (room_lo[j], room_hi[j]);
                 if rate[j].is_finite() {
-                    if self.first_step {
-                        // no previous command: only the position limits bind (a finite stand-in
-                        // keeps the box structure the allocator was built for)
-                        lo = lo.max(-1e12);
-                        hi = hi.min(1e12);
-                    } else {
-                        (lo, hi) = limit_and_rate_box(lo, hi, last_command[r], rate[j] * rate_share, BoxPriority::Limits);
-                    }
+                    // the rate binds the total, after the loop: only the position room binds
+                    // here (a finite stand-in keeps the box structure the allocator was built
+                    // for when the actuator has no position limit)
+                    lo = lo.max(-1e12);
+                    hi = hi.min(1e12);
                 }
                 box_lo[r] = lo;
                 box_hi[r] = hi;
@@ -935,7 +932,7 @@ impl QpBank {
                         }
                     }
                 }
-                take_room(&mut self.room, c, self.rated.then_some(last_command));
+                take_room(&mut self.room, c);
                 continue;
             }
             // Pass 2: QP in the room left, then the rows.
@@ -1019,10 +1016,59 @@ impl QpBank {
                     }
                 }
             }
-            take_room(&mut self.room, c, self.rated.then_some(last_command));
+            take_room(&mut self.room, c);
+        }
+        if self.rated {
+            self.limit_total_rate(comps, sample_period);
         }
         self.first_step = false;
         Ok(())
+    }
+
+    /// Keeps the total command's change inside the rate box: where the change of actuator j,
+    /// `Δ_j = Σ_i (u_ij − u_ij,prev)`, exceeds `r_j T_s`, every compensator's change on j is
+    /// scaled by the same `s_j = r_j T_s / |Δ_j|`. The total then moves by exactly `±r_j T_s`
+    /// (what the plant's rate limiter would have let through of the unscaled total), and it is
+    /// a convex combination of the previous total and the new one, both inside the position
+    /// limits, so it stays inside them too. No compensator is held to a share of the rate
+    /// budget fixed in advance: the most likely one, which allocates first, may use all of it
+    /// when the others do not move. The scaled commands become the compensators' previous
+    /// commands. (The first step has no previous command: nothing is scaled.)
+    fn limit_total_rate(&mut self, comps: &mut [Compensator], sample_period: f64) {
+        if !self.first_step {
+            let change = self.rate_change.as_mut_slice();
+            change.fill(0.0);
+            for (c, qc) in comps.iter().zip(&self.comps) {
+                for ((&j, &u), &last) in c.pattern.healthy.iter().zip(c.command.as_slice()).zip(qc.last_command.as_slice()) {
+                    change[j] += u - last;
+                }
+            }
+            let scale = self.rate_scale.as_mut_slice();
+            let mut any = false;
+            for ((s, &d), &r) in scale.iter_mut().zip(change.iter()).zip(self.rate.as_slice()) {
+                let budget = r * sample_period;
+                *s = if d.abs() > budget { budget / d.abs() } else { 1.0 };
+                any |= *s < 1.0;
+            }
+            if any {
+                for (c, qc) in comps.iter_mut().zip(&self.comps) {
+                    for ((&j, u), &last) in c
+                        .pattern
+                        .healthy
+                        .iter()
+                        .zip(c.command.as_mut_slice())
+                        .zip(qc.last_command.as_slice())
+                    {
+                        if scale[j] < 1.0 {
+                            *u = last + scale[j] * (*u - last);
+                        }
+                    }
+                }
+            }
+        }
+        for (c, qc) in comps.iter().zip(self.comps.iter_mut()) {
+            qc.last_command.copy_from(&c.command);
+        }
     }
 }
 
