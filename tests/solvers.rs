@@ -1,21 +1,17 @@
 //! The fast allocation path against the solver of record: every limit-aware scenario run with
 //! `--solver auto` (closed form / active set, Clarabel only where the fast path cannot certify
 //! its answer) and with `--solver clarabel` (Clarabel on every solve) gives the same run — the
-//! summaries' numbers to a relative 1e-3.
+//! summaries' numbers to a relative 1e-6.
 //!
-//! Not 1e-6: Clarabel's answers are polished to the same active set and KKT-verified, but its
-//! last digits differ from the exact path's, and the closed adaptive loop carries such
-//! differences along. Measured over the full-length runs: 6e-6 relative on ch4's final error (8e-6 m);
-//! errors near zero are compared to 1e-6 of the run's peak error instead. Not asserted:
-//! `ch7_constant_failure_limited`, where the runs part by 2.4e-3 in the RMS error of the
-//! segment after the failure (2.227e-3 against 2.221e-3 m) and by 15 % in a final error of
-//! 4e-7 m. (`ch6_lock_in_place_rate_limited` parted by 0.7 % while each compensator had a
-//! fixed share of the rate budget; since the bank scales the total's change instead, its two
-//! full-length runs are bit-identical, and it is checked below.)
+//! Both paths end in the same exact evaluation of the active set they found (Clarabel's is
+//! polished and KKT-verified), and a solution with no bound active forms its command with the
+//! interior formula whichever solver found it; so wherever the two agree on the active sets the
+//! runs are the same to the last bit. Measured over the full-length runs
+//! (`python3 tools/solver_agreement.py`, see README): every thesis and limited scenario of
+//! ch. 4–8 but the 299-pattern banks is bit-identical.
 //!
-//! Each scenario is cut 5 s after its first failure starts (the full-length comparison is
-//! `python3 tools/solver_agreement.py`, see README): that window holds the first steps at which
-//! bounds bind, where the two paths would part if either answered differently.
+//! Each scenario is cut 5 s after its first failure starts: that window holds the first steps
+//! at which bounds bind, where the two paths would part if either answered differently.
 
 use crate::common::scenario;
 use afc::metrics::Summary;
@@ -23,7 +19,7 @@ use afc::scenario::{AllocationMode, Overrides, Scenario, SolverChoice};
 
 /// Relative agreement of the summaries' numbers (plus an absolute floor for quantities that are
 /// zero up to rounding, like a force lost to clipping of 1e-13).
-const RELATIVE: f64 = 1e-3;
+const RELATIVE: f64 = 1e-6;
 const ABSOLUTE: f64 = 1e-12;
 
 /// Seconds kept after the first failure starts.
@@ -54,12 +50,8 @@ fn run_with(sc: &Scenario, solver: SolverChoice) -> Summary {
 }
 
 fn agree(name: &str, what: &str, a: f64, b: f64) {
-    agree_near(name, what, a, b, ABSOLUTE);
-}
-
-fn agree_near(name: &str, what: &str, a: f64, b: f64, floor: f64) {
     assert!(
-        (a - b).abs() <= RELATIVE * a.abs().max(b.abs()) + floor,
+        (a - b).abs() <= RELATIVE * a.abs().max(b.abs()) + ABSOLUTE,
         "{name}: {what}: auto {a:e} vs clarabel {b:e}"
     );
 }
@@ -67,16 +59,14 @@ fn agree_near(name: &str, what: &str, a: f64, b: f64, floor: f64) {
 fn assert_same_run(name: &str, auto: &Summary, clarabel: &Summary) {
     agree(name, "tracking rms", auto.tracking.rms, clarabel.tracking.rms);
     agree(name, "tracking peak", auto.tracking.peak, clarabel.tracking.peak);
-    // errors that have (nearly) settled: against the run's scale
-    let near_zero = 1e-6 * auto.tracking.peak.max(clarabel.tracking.peak);
-    agree_near(name, "tracking final", auto.tracking.last, clarabel.tracking.last, near_zero);
+    agree(name, "tracking final", auto.tracking.last, clarabel.tracking.last);
     agree(name, "force lost (rms)", auto.force_error_rms, clarabel.force_error_rms);
     agree(name, "clipped share", auto.saturation_fraction, clarabel.saturation_fraction);
     assert_eq!(auto.segments.len(), clarabel.segments.len(), "{name}: segments");
     for (k, (a, c)) in auto.segments.iter().zip(&clarabel.segments).enumerate() {
         agree(name, &format!("segment {k} rms"), a.rms, c.rms);
         agree(name, &format!("segment {k} peak"), a.peak, c.peak);
-        agree_near(name, &format!("segment {k} tail peak"), a.tail_peak, c.tail_peak, near_zero);
+        agree(name, &format!("segment {k} tail peak"), a.tail_peak, c.tail_peak);
     }
     for (a, c) in auto.effort.iter().zip(&clarabel.effort) {
         agree(name, &format!("actuator {} rms effort", a.actuator), a.rms, c.rms);
@@ -107,6 +97,7 @@ fn check(name: &str) {
 #[test]
 fn auto_and_clarabel_agree_ch4_limited() {
     check("ch4_lock_in_place_limited");
+    check("ch4_lock_in_place_limited_uniform");
 }
 
 #[test]
@@ -120,6 +111,12 @@ fn auto_and_clarabel_agree_ch6_limited() {
     check("ch6_lock_in_place_limited");
     check("ch6_lock_in_place_limited_uniform");
     check("ch6_lock_in_place_rate_limited");
+}
+
+#[test]
+fn auto_and_clarabel_agree_ch7_limited() {
+    // (a slack weight of 1e4: many demands unattainable, the slack stage on both paths)
+    check("ch7_constant_failure_limited");
 }
 
 #[test]

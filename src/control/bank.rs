@@ -916,21 +916,7 @@ impl QpBank {
                 // command is τ_unc itself, bit for bit (the fixed pinv bank's). Else α < 1 is
                 // set by the rows where τ_unc leaves the box.
                 if !unc_inside {
-                    let mut alpha = 1.0f64;
-                    for r in 0..nul.len() {
-                        let (u0, nr) = (cmd[r] - nul[r], nul[r]);
-                        if nr > 0.0 {
-                            alpha = alpha.min((box_hi[r] - u0) / nr);
-                        } else if nr < 0.0 {
-                            alpha = alpha.min((box_lo[r] - u0) / nr);
-                        }
-                    }
-                    if alpha < 1.0 {
-                        let alpha = alpha.max(0.0);
-                        for r in 0..nul.len() {
-                            cmd[r] -= (1.0 - alpha) * nul[r];
-                        }
-                    }
+                    interior_command(cmd, nul, box_lo, box_hi);
                 }
                 take_room(&mut self.room, c);
                 continue;
@@ -967,6 +953,24 @@ impl QpBank {
                     // parameterization, whose regressors (pass 1) the laws keep. With the
                     // interior solution and all of n fitting, u = τ_unc: the fixed pinv bank.
                     let sol = qp.solution();
+                    if self.preferred_is_zero && !sol.unattainable && !qp.active_rows().iter().any(|r| r.is_active()) {
+                        // No bound active, u_p = 0: the solution is u₀ = τ_unc − n, the
+                        // interior shortcut's case, and its formula forms the command whichever
+                        // solver found it — so `auto` and `--solver clarabel` give the same
+                        // bits wherever they agree on the active set.
+                        if !unc_inside {
+                            interior_command(
+                                c.command.as_mut_slice(),
+                                null.as_slice(),
+                                qp.bounds.lower.as_slice(),
+                                qp.bounds.upper.as_slice(),
+                            );
+                        }
+                        c.map.rows.copy_from_slice(qp.active_rows());
+                        take_room(&mut self.room, c);
+                        continue;
+                    }
+                    let sol = qp.solution();
                     let mut alpha = 1.0f64;
                     for r in 0..null.len() {
                         let (u, nr) = (sol.u[r], null[r]);
@@ -977,12 +981,8 @@ impl QpBank {
                         }
                     }
                     let alpha = alpha.max(0.0);
-                    // (the interior solution plus all of n is τ_unc itself when u_p = 0: keep it
-                    // bit for bit, so that the bank is the fixed pinv bank number for number)
-                    if !(sol.path == SolvePath::ClosedForm && alpha == 1.0 && self.preferred_is_zero) {
-                        c.command.copy_from(&sol.u);
-                        c.command.axpy(alpha, null, 1.0);
-                    }
+                    c.command.copy_from(&sol.u);
+                    c.command.axpy(alpha, null, 1.0);
                     c.map.rows.copy_from_slice(qp.active_rows());
                 }
                 QpRows::LocalMap => {
@@ -1068,6 +1068,27 @@ impl QpBank {
         }
         for (c, qc) in comps.iter().zip(self.comps.iter_mut()) {
             qc.last_command.copy_from(&c.command);
+        }
+    }
+}
+
+/// The command of a compensator whose QP solution is its unconstrained minimizer `u₀ = τ − n`
+/// (u_p = 0, no bound active) when `τ` itself leaves the box: `u₀ + α n` with the largest
+/// `α ∈ [0, 1]` that keeps every row inside it (the box is convex and holds u₀). `cmd` holds τ.
+fn interior_command(cmd: &mut [f64], nul: &[f64], box_lo: &[f64], box_hi: &[f64]) {
+    let mut alpha = 1.0f64;
+    for r in 0..nul.len() {
+        let (u0, nr) = (cmd[r] - nul[r], nul[r]);
+        if nr > 0.0 {
+            alpha = alpha.min((box_hi[r] - u0) / nr);
+        } else if nr < 0.0 {
+            alpha = alpha.min((box_lo[r] - u0) / nr);
+        }
+    }
+    if alpha < 1.0 {
+        let alpha = alpha.max(0.0);
+        for r in 0..nul.len() {
+            cmd[r] -= (1.0 - alpha) * nul[r];
         }
     }
 }
