@@ -61,7 +61,10 @@
 //! the QP's solution (no bound active) and the allocator is not called: the step costs one
 //! `h × n` product more than the fixed bank's. This is exact, not a heuristic; it is taken with
 //! solver `auto` and `Solution` rows only (`--solver clarabel` sends every solve to Clarabel).
-//! The allocator's warm start is then left at the last active set it found.
+//! The allocator's warm start is then left at the last active set it found. A solution with no
+//! bound active that the allocator returns (on either solver) forms its command with the same
+//! interior formula, so `auto` and `--solver clarabel` give the same bits wherever they agree
+//! on the active set.
 //!
 //! **Evaluating pinv rows.** For the W-weighted pseudo-inverse `A = W⁻¹B_Hᵀ G⁻¹` (`G = B_H
 //! W⁻¹ B_Hᵀ`; every QP compensator's pass 1 and every fixed `pinv` rule) the map is not formed:
