@@ -218,3 +218,66 @@ fn ch8_bank_steps_do_not_allocate() {
         }
     }
 }
+
+/// Counts the steps from `from` (s) at which the bank's total command moved by the whole rate
+/// step on some actuator (the bank's rate limit on the total acted).
+struct RateBound {
+    prev: Vec<f64>,
+    step: f64,
+    from: f64,
+    count: i64,
+}
+
+impl afc::record::Recorder for RateBound {
+    fn begin(&mut self, _: &afc::record::RunInfo) -> Result<(), afc::record::RecordError> {
+        Ok(())
+    }
+    fn step(&mut self, v: &afc::record::StepView<'_>) -> Result<(), afc::record::RecordError> {
+        if v.t >= self.from
+            && v.command
+                .iter()
+                .zip(&self.prev)
+                .any(|(a, b)| (a - b).abs() >= self.step * (1.0 - 1e-9))
+        {
+            self.count += 1;
+        }
+        self.prev = v.command.to_vec();
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), afc::record::RecordError> {
+        Ok(())
+    }
+}
+
+/// The bank's rate limit on the total (the compensators' changes scaled back together)
+/// allocates nothing: the 2000 QP steps of ch6 rate-limited over [51.6, 53.6) s, after its τ2 lock
+/// (at 51.5 s here), on some of which the total moves by the whole rate step.
+#[test]
+fn rate_limited_qp_steps_do_not_allocate() {
+    let name = "ch6_lock_in_place_rate_limited";
+    let ov = Overrides {
+        allocation: Some(AllocationMode::Qp),
+        solver: Some(SolverChoice::Auto),
+    };
+    let short = run_allocations(name, "duration = 51.6", ov);
+    let long = run_allocations(name, "duration = 53.6", ov);
+    let (d, solves) = (long.0 - short.0, long.1 - short.1);
+    assert_eq!(d, 0, "{name}: 2000 extra QP steps made {d} allocations ({solves} Clarabel solves)");
+    let sc = scenario(
+        name,
+        &[
+            ("duration = 200.0", "duration = 53.6"),
+            ("end = 100.0", "end = 51.0"),
+            ("start = 150.0", "start = 51.5"),
+        ],
+    );
+    let mut built = sc.build(ov).unwrap();
+    let mut rate = RateBound {
+        prev: Vec::new(),
+        step: 500.0 * 1e-3,
+        from: 51.6,
+        count: 0,
+    };
+    built.simulation.run(&built.info, &mut [&mut rate]).unwrap();
+    assert!(rate.count > 0, "{name}: the rate never bound in the window");
+}
