@@ -973,7 +973,6 @@ impl QpBank {
                         take_room(&mut self.room, c);
                         continue;
                     }
-                    let sol = qp.solution();
                     let mut alpha = 1.0f64;
                     for r in 0..null.len() {
                         let (u, nr) = (sol.u[r], null[r]);
