@@ -61,7 +61,10 @@
 //! the QP's solution (no bound active) and the allocator is not called: the step costs one
 //! `h × n` product more than the fixed bank's. This is exact, not a heuristic; it is taken with
 //! solver `auto` and `Solution` rows only (`--solver clarabel` sends every solve to Clarabel).
-//! The allocator's warm start is then left at the last active set it found. A solution with no
+//! The allocator's warm start is then left at the last active set it found. A compensator with
+//! no finite limit or rate limit on any healthy row never meets a bound: its command is
+//! `τ_unc` and pass 1 skips the demand and n (the 299-pattern bank without limits: its QP step
+//! then costs about the fixed bank's). A solution with no
 //! bound active that the allocator returns (on either solver) forms its command with the same
 //! interior formula, so `auto` and `--solver clarabel` give the same bits wherever they agree
 //! on the active set.
@@ -380,6 +383,9 @@ struct QpCompensator {
     last_command: DVector<f64>,
     /// null-space part of the row-wise command (`Solution` rows)
     null: DVector<f64>,
+    /// some healthy row has a finite limit or rate limit: without one the QP is never
+    /// constrained, its solution is the unconstrained minimizer and all of n fits
+    bounded: bool,
 }
 
 struct Compensator {
@@ -565,6 +571,7 @@ impl Bank {
                         pin_rows: vec![RowState::Free; h],
                         last_command: DVector::zeros(h),
                         null: DVector::zeros(h),
+                        bounded: structure.lower.iter().chain(structure.upper.iter()).any(|b| b.is_finite()),
                     });
                 }
                 let limits = Bounds {
@@ -883,7 +890,16 @@ impl QpBank {
                 pin_rows,
                 last_command: _,
                 null,
+                bounded,
             } = &mut self.comps[i];
+            if self.interior_shortcut && !*bounded {
+                // No bound on any row: the interior shortcut always holds and all of n fits,
+                // so the command is τ_unc, and neither the demand nor n is needed.
+                c.evaluate_unconstrained(unconstrained, sig, None)?;
+                stats.qp_solves += 1;
+                take_room(&mut self.room, c);
+                continue;
+            }
             // Pass 1: the rows of the unconstrained map, the demand d = B_H τ_unc, and the
             // null-space part n = τ_unc − A_unc d of the row-wise command.
             c.evaluate_unconstrained(unconstrained, sig, Some(null.as_mut_slice()))?;
