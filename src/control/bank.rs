@@ -972,35 +972,20 @@ impl QpBank {
                     // parameterization, whose regressors (pass 1) the laws keep. With the
                     // interior solution and all of n fitting, u = τ_unc: the fixed pinv bank.
                     let sol = qp.solution();
+                    let (lo, hi) = (qp.bounds.lower.as_slice(), qp.bounds.upper.as_slice());
                     if self.preferred_is_zero && !sol.unattainable && !qp.active_rows().iter().any(|r| r.is_active()) {
                         // No bound active, u_p = 0: the solution is u₀ = τ_unc − n, the
                         // interior shortcut's case, and its formula forms the command whichever
                         // solver found it — so `auto` and `--solver clarabel` give the same
                         // bits wherever they agree on the active set.
                         if !unc_inside {
-                            interior_command(
-                                c.command.as_mut_slice(),
-                                null.as_slice(),
-                                qp.bounds.lower.as_slice(),
-                                qp.bounds.upper.as_slice(),
-                            );
+                            interior_command(c.command.as_mut_slice(), null.as_slice(), lo, hi);
                         }
-                        c.map.rows.copy_from_slice(qp.active_rows());
-                        take_room(&mut self.room, c);
-                        continue;
+                    } else {
+                        let alpha = fitting_fraction(null.as_slice(), lo, hi, |r| sol.u[r]).max(0.0);
+                        c.command.copy_from(&sol.u);
+                        c.command.axpy(alpha, null, 1.0);
                     }
-                    let mut alpha = 1.0f64;
-                    for r in 0..null.len() {
-                        let (u, nr) = (sol.u[r], null[r]);
-                        if nr > 0.0 {
-                            alpha = alpha.min((qp.bounds.upper[r] - u) / nr);
-                        } else if nr < 0.0 {
-                            alpha = alpha.min((qp.bounds.lower[r] - u) / nr);
-                        }
-                    }
-                    let alpha = alpha.max(0.0);
-                    c.command.copy_from(&sol.u);
-                    c.command.axpy(alpha, null, 1.0);
                     c.map.rows.copy_from_slice(qp.active_rows());
                 }
                 QpRows::LocalMap => {
@@ -1090,19 +1075,25 @@ impl QpBank {
     }
 }
 
+/// The largest `α ≤ 1` with `u_r + α n_r` inside `[lo_r, hi_r]` on every row (`u` by row; the
+/// caller clamps at 0).
+fn fitting_fraction(nul: &[f64], lo: &[f64], hi: &[f64], u: impl Fn(usize) -> f64) -> f64 {
+    let mut alpha = 1.0f64;
+    for (r, &nr) in nul.iter().enumerate() {
+        if nr > 0.0 {
+            alpha = alpha.min((hi[r] - u(r)) / nr);
+        } else if nr < 0.0 {
+            alpha = alpha.min((lo[r] - u(r)) / nr);
+        }
+    }
+    alpha
+}
+
 /// The command of a compensator whose QP solution is its unconstrained minimizer `u₀ = τ − n`
 /// (u_p = 0, no bound active) when `τ` itself leaves the box: `u₀ + α n` with the largest
 /// `α ∈ [0, 1]` that keeps every row inside it (the box is convex and holds u₀). `cmd` holds τ.
 fn interior_command(cmd: &mut [f64], nul: &[f64], box_lo: &[f64], box_hi: &[f64]) {
-    let mut alpha = 1.0f64;
-    for r in 0..nul.len() {
-        let (u0, nr) = (cmd[r] - nul[r], nul[r]);
-        if nr > 0.0 {
-            alpha = alpha.min((box_hi[r] - u0) / nr);
-        } else if nr < 0.0 {
-            alpha = alpha.min((box_lo[r] - u0) / nr);
-        }
-    }
+    let alpha = fitting_fraction(nul, box_lo, box_hi, |r| cmd[r] - nul[r]);
     if alpha < 1.0 {
         let alpha = alpha.max(0.0);
         for r in 0..nul.len() {
