@@ -21,6 +21,11 @@ pub mod outcome;
 pub mod plants;
 pub mod progress;
 pub mod record;
-pub mod report;
+pub mod runner;
 pub mod scenario;
 pub mod sim;
+
+pub use control::AllocationMode;
+pub use outcome::{RunReport, Status};
+pub use runner::{run, FileOutputs, RunError, RunOptions};
+pub use scenario::Scenario;

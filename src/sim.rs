@@ -12,8 +12,8 @@
 //! and gives the same result bit for bit every time (wall-clock timings aside).
 //!
 //! A run can stop early in two orderly ways, both at a step boundary and both with every
-//! recorder finished up to there: a requested stop ([`crate::interrupt`]; one atomic load per
-//! step) ends it as [`SimError::Interrupted`], and a value that leaves its bound or stops being
+//! recorder finished up to there: a requested stop (the flag handed to
+//! [`Simulation::run_until`]; one atomic load per step) ends it as [`SimError::Interrupted`], and a value that leaves its bound or stops being
 //! finite ([`crate::divergence`]) as [`SimError::Diverged`] — checked before a step is
 //! published, so no such value reaches a recorder. Each step's events (failures starting or
 //! ending, solver fallbacks) go to [`Recorder::event`] after the step.
@@ -144,7 +144,8 @@ pub enum SimError {
     /// a bound of [`DivergenceBounds`] was exceeded or a number stopped being finite
     #[error("{divergence}")]
     Diverged { divergence: Divergence, outcome: Box<RunOutcome> },
-    /// a stop was requested ([`crate::interrupt`]); `t` is the simulation time reached
+    /// a stop was requested (the flag of [`Simulation::run_until`]); `t` is the simulation
+    /// time reached
     #[error("interrupted at t = {t:.3} s")]
     Interrupted { t: f64, outcome: Box<RunOutcome> },
     /// the plant cannot continue from its state (e.g. a singular configuration)
@@ -197,10 +198,11 @@ fn publish(recorders: &mut [&mut dyn Recorder], event: &RunEvent<'_>) -> Result<
 }
 
 impl Simulation {
-    /// Runs to the end, feeding every recorder; stops early when the process-wide interrupt
-    /// flag is set ([`crate::interrupt`]). See [`Simulation::run_until`].
+    /// Runs to the end (or to a divergence), feeding every recorder; nothing stops it early.
+    /// See [`Simulation::run_until`].
     pub fn run(&mut self, info: &RunInfo, recorders: &mut [&mut dyn Recorder]) -> Result<RunOutcome, SimError> {
-        self.run_until(info, recorders, crate::interrupt::flag())
+        static NEVER: AtomicBool = AtomicBool::new(false);
+        self.run_until(info, recorders, &NEVER)
     }
 
     /// Runs to the end, feeding every recorder, unless `stop` is set (checked once per step,

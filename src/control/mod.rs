@@ -43,7 +43,8 @@ impl AllocationMode {
 
 impl std::fmt::Display for AllocationMode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
+        // (pad, not write_str: the tables align the name with `{:>16}`)
+        f.pad(self.name())
     }
 }
 pub use patterns::{build_patterns, Pattern, PatternSpec};

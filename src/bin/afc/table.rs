@@ -1,6 +1,6 @@
-//! Human-readable tables of run summaries.
+//! The human-readable table of run summaries that `afc run` and `afc compare` print.
 
-use crate::metrics::Summary;
+use afc::metrics::Summary;
 use std::fmt::Write;
 
 fn opt(v: Option<f64>) -> String {
@@ -58,7 +58,7 @@ pub fn table(description: &str, runs: &[&Summary], notes: &[String]) -> String {
     for k in 0..nseg {
         let seg = &first.segments[k];
         let _ = writeln!(s, "segment {}–{} s", seg.start_s, seg.end_s);
-        let mut row = |label: &str, f: &dyn Fn(&crate::metrics::Segment) -> String| {
+        let mut row = |label: &str, f: &dyn Fn(&afc::metrics::Segment) -> String| {
             let _ = write!(s, "  {label:<32}");
             for r in runs {
                 let _ = write!(s, "{:>16}", r.segments.get(k).map_or_else(|| "—".to_string(), f));

@@ -3,16 +3,14 @@
 //! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed, 3 a run
 //! diverged, 130 interrupted (SIGINT/SIGTERM; the outputs hold the run up to there).
 
-use afc::events::EventLog;
+mod table;
+
 use afc::outcome::{RunReport, Status};
 use afc::progress::Progress;
-use afc::record::csv::CsvRecorder;
-use afc::record::mcap::McapRecorder;
 use afc::record::plot::read_trace;
 use afc::record::svg::compare_figure;
-use afc::record::svg::SvgPlotRecorder;
-use afc::record::Recorder;
-use afc::scenario::{self, builtin, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
+use afc::scenario::{self, builtin, AllocationMode, Scenario, ScenarioError, SolverChoice};
+use afc::{FileOutputs, RunError, RunOptions};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -144,68 +142,38 @@ fn main() -> ExitCode {
 
 /// A path to a file, or a built-in name.
 fn load(arg: &str) -> Result<Scenario, Failure> {
-    let path = Path::new(arg);
-    if path.exists() {
-        return Ok(scenario::load(path)?);
-    }
-    let stem = arg.strip_suffix(".toml").unwrap_or(arg);
-    let stem = Path::new(stem)
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    match builtin::find(&stem) {
-        Some(text) if !arg.contains('/') || arg.starts_with("scenarios/") => {
-            Ok(scenario::parse(&stem, &format!("scenarios/{stem}.toml"), text)?)
-        }
-        _ => Err(Failure::Input(format!(
-            "{arg}: no such file, and no built-in scenario of that name (see `afc list`)"
-        ))),
-    }
+    Ok(builtin::open(arg)?)
 }
 
-fn overrides(allocation: Option<AllocationMode>, solver: Option<SolverChoice>) -> Overrides {
-    Overrides { allocation, solver }
-}
-
-/// Builds and runs one configuration, writing `<out>/<mode>.mcap` and `<mode>.svg` (and
-/// `<mode>.csv` when asked), each atomically. A run that diverged or was interrupted is still
-/// reported (its outputs are complete up to its stop); one that failed otherwise is an error.
-fn execute(sc: &Scenario, ov: Overrides, out_dir: &Path, csv: bool, progress: &Progress) -> Result<(RunReport, Vec<String>), Failure> {
-    let mut built = sc.build(ov)?;
-    let mode = sc.mode(ov).name();
-    let mcap_path = out_dir.join(format!("{mode}.mcap"));
-    let svg_path = out_dir.join(format!("{mode}.svg"));
-    let csv_path = out_dir.join(format!("{mode}.csv"));
-    let mut mcap = McapRecorder::new(&mcap_path, built.record_period);
-    let mut svg = SvgPlotRecorder::new(&svg_path, built.record_period);
-    let mut csv_rec = CsvRecorder::new(&csv_path, built.record_period);
-    let mut events = EventLog::default();
-    let mut bar = progress.sim(mode);
-    let result = {
-        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics, &mut events, &mut mcap, &mut svg, &mut bar];
-        if csv {
-            recorders.push(&mut csv_rec);
-        }
-        built.simulation.run(&built.info, &mut recorders)
-    };
-    let outcome = match &result {
-        Ok(outcome) => outcome,
-        Err(e) => e.outcome().ok_or_else(|| Failure::Run(format!("{} ({mode}): {e}", sc.path)))?,
-    };
-    let mut summary = built.metrics.summary(built.patterns_left_out.clone());
-    summary.wall_time_s = outcome.wall_time_s;
-    summary.step_latency_ns = afc::metrics::Latency::of(&outcome.step_latency_ns);
-    // (a run stopped before its first step writes nothing)
-    let written = outcome.steps > 0;
-    summary.outputs.mcap = written.then(|| mcap_path.display().to_string());
-    summary.outputs.svg = written.then(|| svg_path.display().to_string());
-    summary.outputs.csv = (written && csv).then(|| csv_path.display().to_string());
-    let report =
-        RunReport::new(summary, sc.config.timing.duration, &events, &result.as_ref().map(drop)).expect("an orderly stop has a report");
+/// Runs one configuration, writing `<out>/<mode>.mcap` and `<mode>.svg` (and `<mode>.csv`
+/// when asked). A run that diverged or was interrupted is still reported (its outputs are
+/// complete up to its stop); one that failed otherwise is an error.
+fn execute(
+    sc: &Scenario,
+    mode: AllocationMode,
+    solver: Option<SolverChoice>,
+    out_dir: &Path,
+    csv: bool,
+    progress: &Progress,
+) -> Result<RunReport, Failure> {
+    let mut bar = progress.sim(mode.name());
+    let mut options = RunOptions::default()
+        .allocation(mode)
+        .files(FileOutputs {
+            csv,
+            ..FileOutputs::log_and_figure(out_dir)
+        })
+        .stop_flag(afc::interrupt::flag())
+        .observe(&mut bar);
+    options.solver = solver;
+    let report = afc::run(sc, options).map_err(|e| match e {
+        RunError::Scenario(e) => Failure::Input(e.to_string()),
+        e @ RunError::Failed { .. } => Failure::Run(e.to_string()),
+    })?;
     if let Some(stop) = &report.stop {
-        eprintln!("{}: {} ({mode}): {}", status_word(report.status), sc.path, stop.message);
+        eprintln!("{}: {} ({}): {}", status_word(report.status), sc.path, mode.name(), stop.message);
     }
-    Ok((report, built.patterns_left_out))
+    Ok(report)
 }
 
 fn status_word(status: Status) -> &'static str {
@@ -221,9 +189,9 @@ fn default_out(sc: &Scenario, out: Option<PathBuf>) -> PathBuf {
 }
 
 /// The table of `reports` followed by the status of each stopped run and its fallbacks.
-fn table(sc: &Scenario, reports: &[&RunReport], notes: &[String]) -> String {
+fn table(sc: &Scenario, reports: &[&RunReport]) -> String {
     let summaries: Vec<&afc::metrics::Summary> = reports.iter().map(|r| &r.summary).collect();
-    let mut text = afc::report::table(&sc.config.description, &summaries, notes);
+    let mut text = table::table(&sc.config.description, &summaries, &reports[0].summary.patterns_left_out);
     for r in reports {
         for line in r.status_lines() {
             text.push_str(&line);
@@ -249,8 +217,9 @@ fn run(args: RunArgs, allocation: Option<AllocationMode>) -> Result<Status, Fail
     } = args;
     let sc = load(&scenario)?;
     let out = default_out(&sc, out);
-    let (report, notes) = execute(&sc, overrides(allocation, solver), &out, csv, &Progress::new(quiet))?;
-    let table = table(&sc, &[&report], &notes);
+    let mode = allocation.unwrap_or(sc.config.allocation.mode);
+    let report = execute(&sc, mode, solver, &out, csv, &Progress::new(quiet))?;
+    let table = table(&sc, &[&report]);
     if json {
         eprint!("{table}");
         println!("{}", serde_json::to_string_pretty(&report).expect("summary serializes"));
@@ -274,13 +243,12 @@ fn compare(args: RunArgs) -> Result<Status, Failure> {
     let progress = Progress::new(quiet);
     // Two independent runs, one per core.
     let (fixed, qp) = std::thread::scope(|s| {
-        let f = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Fixed), solver), &out, csv, &progress));
-        let q = s.spawn(|| execute(&sc, overrides(Some(AllocationMode::Qp), solver), &out, csv, &progress));
+        let f = s.spawn(|| execute(&sc, AllocationMode::Fixed, solver, &out, csv, &progress));
+        let q = s.spawn(|| execute(&sc, AllocationMode::Qp, solver, &out, csv, &progress));
         (f.join().expect("fixed run thread"), q.join().expect("qp run thread"))
     });
-    let (fixed, notes) = fixed?;
-    let (qp, _) = qp?;
-    let mut table = table(&sc, &[&fixed, &qp], &notes);
+    let (fixed, qp) = (fixed?, qp?);
+    let mut table = table(&sc, &[&fixed, &qp]);
     // fixed and QP overlaid, drawn from the two logs (when both runs wrote one)
     if fixed.summary.outputs.mcap.is_some() && qp.summary.outputs.mcap.is_some() {
         let compare_svg = out.join("compare.svg");
