@@ -808,6 +808,39 @@ fn compare_json_has_both_allocations() {
     );
 }
 
+/// The comparison table's header names each allocation right-aligned over its column: every
+/// name ends where the numbers of its column end, and the names are apart.
+#[test]
+fn compare_table_header_aligns_over_its_columns() {
+    let dir = TempDir::new("compare_table_header_aligns_over_its_columns");
+    let file = dir.write("fast.toml", &fast_scenario());
+    let out = dir.path("out");
+    let stdout = ok(&["compare", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let lines: Vec<&str> = stdout.lines().collect();
+    let header = lines
+        .iter()
+        .position(|l| l.split_whitespace().collect::<Vec<_>>() == ["fixed", "qp"])
+        .unwrap_or_else(|| panic!("no header line `fixed qp` (names glued together?):\n{stdout}"));
+    let row = lines
+        .iter()
+        .find(|l| l.starts_with("tracking rms"))
+        .unwrap_or_else(|| panic!("no `tracking rms` row:\n{stdout}"));
+    // the end column of each whitespace-separated field
+    let ends = |line: &str| -> Vec<usize> {
+        let b = line.as_bytes();
+        (0..b.len()).filter(|&i| b[i] != b' ' && (i + 1 == b.len() || b[i + 1] == b' ')).map(|i| i + 1).collect()
+    };
+    let header_ends = ends(lines[header]);
+    let row_ends = ends(row);
+    assert_eq!(header_ends.len(), 2, "{}", lines[header]);
+    assert_eq!(
+        header_ends,
+        row_ends[row_ends.len() - 2..],
+        "header:\n{}\nrow:\n{row}",
+        lines[header]
+    );
+}
+
 #[test]
 fn run_qp_with_clarabel_solves_qps() {
     let dir = TempDir::new("run_qp_with_clarabel_solves_qps");

@@ -37,14 +37,18 @@ pub fn overrides(mode: afc::scenario::AllocationMode) -> Overrides {
     }
 }
 
-/// Runs a scenario to the end with the metrics recorder and returns its summary.
+/// Runs a scenario to the end through the library's entry point ([`afc::run`], no files) and
+/// returns its summary; panics unless the run completed.
 pub fn run_summary(sc: &Scenario, mode: afc::scenario::AllocationMode) -> afc::metrics::Summary {
-    let mut built = sc.build(overrides(mode)).unwrap_or_else(|e| panic!("{e}"));
-    built
-        .simulation
-        .run(&built.info, &mut [&mut built.metrics])
-        .unwrap_or_else(|e| panic!("{}: {e}", sc.name));
-    built.metrics.summary(built.patterns_left_out.clone())
+    let report = afc::run(sc, afc::RunOptions::default().allocation(mode)).unwrap_or_else(|e| panic!("{}: {e}", sc.name));
+    assert_eq!(
+        report.status,
+        afc::Status::Completed,
+        "{} ({mode}): {:?}",
+        sc.name,
+        report.stop
+    );
+    report.summary
 }
 
 /// A built-in scenario run to the end (see [`run_summary`]).
