@@ -828,7 +828,10 @@ fn compare_table_header_aligns_over_its_columns() {
     // the end column of each whitespace-separated field
     let ends = |line: &str| -> Vec<usize> {
         let b = line.as_bytes();
-        (0..b.len()).filter(|&i| b[i] != b' ' && (i + 1 == b.len() || b[i + 1] == b' ')).map(|i| i + 1).collect()
+        (0..b.len())
+            .filter(|&i| b[i] != b' ' && (i + 1 == b.len() || b[i + 1] == b' '))
+            .map(|i| i + 1)
+            .collect()
     };
     let header_ends = ends(lines[header]);
     let row_ends = ends(row);

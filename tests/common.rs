@@ -41,13 +41,7 @@ pub fn overrides(mode: afc::scenario::AllocationMode) -> Overrides {
 /// returns its summary; panics unless the run completed.
 pub fn run_summary(sc: &Scenario, mode: afc::scenario::AllocationMode) -> afc::metrics::Summary {
     let report = afc::run(sc, afc::RunOptions::default().allocation(mode)).unwrap_or_else(|e| panic!("{}: {e}", sc.name));
-    assert_eq!(
-        report.status,
-        afc::Status::Completed,
-        "{} ({mode}): {:?}",
-        sc.name,
-        report.stop
-    );
+    assert_eq!(report.status, afc::Status::Completed, "{} ({mode}): {:?}", sc.name, report.stop);
     report.summary
 }
 
