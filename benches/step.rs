@@ -55,11 +55,13 @@ const RUN_S: f64 = 5.0;
 fn scenario_with_duration(duration: f64) -> Scenario {
     let text = builtin::find(SCENARIO).expect("built-in scenario");
     let mut sc = scenario::parse(SCENARIO, SCENARIO, text).expect("valid scenario");
-    sc.file.simulation.duration = duration;
-    // A scenario's failures must start inside its duration; the ones after the shortened end
-    // cannot affect the run, so they are dropped.
-    sc.file.failures.retain(|f| f.start < duration);
-    sc.revalidate().expect("the shortened scenario is valid");
+    sc.edit(|file| {
+        file.simulation.duration = duration;
+        // A scenario's failures must start inside its duration; the ones after the shortened
+        // end cannot affect the run, so they are dropped.
+        file.failures.retain(|f| f.start < duration);
+    })
+    .expect("the shortened scenario is valid");
     sc
 }
 
@@ -137,18 +139,20 @@ const CASES: &[Case] = &[
 fn case_scenario(case: &Case) -> Scenario {
     let text = builtin::find(case.scenario).expect("built-in scenario");
     let mut sc = scenario::parse(case.scenario, case.scenario, text).expect("valid scenario");
-    if let Some(t) = case.events_at {
-        for f in &mut sc.file.failures {
-            f.start = t;
+    sc.edit(|file| {
+        if let Some(t) = case.events_at {
+            for f in &mut file.failures {
+                f.start = t;
+            }
+            for c in &mut file.parameter_changes {
+                c.time = t;
+            }
         }
-        for c in &mut sc.file.parameter_changes {
-            c.time = t;
-        }
-    }
-    sc.file.simulation.duration = case.state_at;
-    sc.file.failures.retain(|f| f.start < case.state_at);
-    sc.file.parameter_changes.retain(|c| c.time < case.state_at);
-    sc.revalidate().expect("the shortened scenario is valid");
+        file.simulation.duration = case.state_at;
+        file.failures.retain(|f| f.start < case.state_at);
+        file.parameter_changes.retain(|c| c.time < case.state_at);
+    })
+    .expect("the shortened scenario is valid");
     sc
 }
 

@@ -200,7 +200,7 @@ pub fn run(scenario: &Scenario, options: RunOptions<'_>) -> Result<RunReport, Ru
     summary.outputs.svg = shown(&svg_path);
     summary.outputs.csv = shown(&csv_path);
     Ok(
-        RunReport::new(summary, scenario.config.timing.duration, &events, &result.as_ref().map(drop))
+        RunReport::new(summary, scenario.config().timing.duration, &events, &result.as_ref().map(drop))
             .expect("an orderly stop has a report"),
     )
 }

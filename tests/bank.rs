@@ -354,10 +354,12 @@ fn estimate_ranges_are_those_of_every_published_estimate() {
         let mut sc = scenario(name, &[]);
         if name.starts_with("ch8") {
             // (the failures and the mass change moved from 50 s to 0.3 s, 1 s in all)
-            sc.file.failures.iter_mut().for_each(|f| f.start = 0.3);
-            sc.file.parameter_changes.iter_mut().for_each(|c| c.time = 0.3);
-            sc.file.simulation.duration = 1.0;
-            sc.revalidate().unwrap();
+            sc.edit(|file| {
+                file.failures.iter_mut().for_each(|f| f.start = 0.3);
+                file.parameter_changes.iter_mut().for_each(|c| c.time = 0.3);
+                file.simulation.duration = 1.0;
+            })
+            .unwrap();
         }
         let mut built = build(&sc, mode);
         let mut scan = RangeScan::default();

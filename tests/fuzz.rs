@@ -119,7 +119,7 @@ fn run_a_few_steps(sc: &Scenario, tally: &mut Tally) -> Result<(), TestCaseError
         };
         // (a run the loader accepted may have up to 1e8 steps; the loop reserves per-step
         // storage up front, so keep the fuzzed ones to what a test should allocate)
-        if sc.config.timing.steps() > 2_000_000 {
+        if sc.config().timing.steps() > 2_000_000 {
             continue;
         }
         let flag = AtomicBool::new(false);
@@ -138,7 +138,7 @@ fn run_a_few_steps(sc: &Scenario, tally: &mut Tally) -> Result<(), TestCaseError
 /// The validated configuration, as comparable text.
 fn config_of(text: &str) -> Result<String, String> {
     scenario::parse("rt", "rt.toml", text)
-        .map(|s| format!("{:?}", s.config))
+        .map(|s| format!("{:?}", s.config()))
         .map_err(|e| e.to_string())
 }
 

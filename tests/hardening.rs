@@ -478,13 +478,13 @@ fn no_built_in_scenario_trips_the_default_bounds_early() {
     // bounds at 1/10 of their defaults: none diverges, so the defaults have a margin of 10
     for (name, text_) in afc::scenario::builtin::SCENARIOS {
         let sc = afc::scenario::parse(name, name, text_).unwrap();
-        if sc.config.patterns.len() > 16 {
+        if sc.config().patterns.len() > 16 {
             // the full banks (ch5: 63 patterns, ch8: 42 and 299) are slow; the same plant's
             // smaller banks cover their transients
             continue;
         }
-        let b = sc.config.bounds;
-        let dur = format!("duration = {:.1}", sc.file.simulation.duration);
+        let b = sc.config().bounds;
+        let dur = format!("duration = {:.1}", sc.file().simulation.duration);
         let tight = format!(
             "{dur}\nmax_output_error = {:e}\nmax_state = {:e}",
             b.max_output_error / 10.0,
@@ -495,7 +495,7 @@ fn no_built_in_scenario_trips_the_default_bounds_early() {
         for mode in [afc::scenario::AllocationMode::Fixed, afc::scenario::AllocationMode::Qp] {
             let mut built = sc.build(crate::common::overrides(mode)).unwrap();
             let flag = std::sync::atomic::AtomicBool::new(false);
-            let steps = (10.0 / sc.config.timing.sample_period).round() as u64;
+            let steps = (10.0 / sc.config().timing.sample_period).round() as u64;
             let mut stop = StopAfter(steps, &flag);
             match built.simulation.run_until(&built.info, &mut [&mut built.metrics, &mut stop], &flag) {
                 Err(afc::sim::SimError::Interrupted { outcome, .. }) => assert_eq!(outcome.steps, steps),

@@ -162,14 +162,14 @@ fn ch8_parameter_change_acts_at_its_time_and_only_then() {
     assert_eq!(first, 50_001, "first difference at t = {}", with.rows[first].0);
     // a bad parameter name or time is a scenario error naming the field
     let bad = scenario("ch8_concurrent_failure", &[]);
-    let text = bad.text.replace("parameter = \"m_c\"", "parameter = \"m_p\"");
+    let text = bad.text().replace("parameter = \"m_c\"", "parameter = \"m_p\"");
     let err = afc::scenario::parse("x", "x.toml", &text).unwrap_err();
     assert_eq!(err.field, "parameter_change[0].parameter", "{err}");
     assert!(err.message.contains("`m_c`, `i_r`, `i_p`"), "{err}");
-    let text = bad.text.replace("time = 50.0", "time = 250.0");
+    let text = bad.text().replace("time = 50.0", "time = 250.0");
     let err = afc::scenario::parse("x", "x.toml", &text).unwrap_err();
     assert_eq!(err.field, "parameter_change[0].time", "{err}");
-    let text = bad.text.replace("value = 450.0", "value = -450.0");
+    let text = bad.text().replace("value = 450.0", "value = -450.0");
     let err = afc::scenario::parse("x", "x.toml", &text).unwrap_err();
     assert_eq!(err.field, "parameter_change[0].value", "{err}");
 }

@@ -27,12 +27,14 @@ const WINDOW_S: f64 = 5.0;
 
 fn cut(name: &str) -> Scenario {
     let mut sc = scenario(name, &[]);
-    let first = sc.file.failures.iter().map(|f| f.start).fold(f64::INFINITY, f64::min);
-    let end = (first + WINDOW_S).min(sc.file.simulation.duration);
-    sc.file.simulation.duration = end;
-    sc.file.failures.retain(|f| f.start < end);
-    sc.file.parameter_changes.retain(|c| c.time < end);
-    sc.revalidate().unwrap_or_else(|e| panic!("{e}"));
+    let first = sc.file().failures.iter().map(|f| f.start).fold(f64::INFINITY, f64::min);
+    let end = (first + WINDOW_S).min(sc.file().simulation.duration);
+    sc.edit(|file| {
+        file.simulation.duration = end;
+        file.failures.retain(|f| f.start < end);
+        file.parameter_changes.retain(|c| c.time < end);
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
     sc
 }
 

@@ -138,7 +138,7 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
     let manifest = Manifest {
         afc_campaign: FORMAT_VERSION,
         scenario: sc.name.clone(),
-        scenario_text: sc.text.clone(),
+        scenario_text: sc.text().to_string(),
         seed: a.seed,
         samples,
         allocations: a.allocation.modes(),

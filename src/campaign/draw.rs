@@ -110,7 +110,7 @@ fn scale_limits(doc: &mut DocumentMut, base: &Scenario, scale: f64) {
     if scale == 1.0 {
         return;
     }
-    let limits = &base.config.limits;
+    let limits = &base.config().limits;
     if let Some(t) = doc.get_mut("limits").and_then(Item::as_table_like_mut) {
         for (key, list) in [("lower", &limits.lower), ("upper", &limits.upper), ("rate", &limits.rate)] {
             if t.contains_key(key) {
@@ -123,7 +123,7 @@ fn scale_limits(doc: &mut DocumentMut, base: &Scenario, scale: f64) {
 /// The scenario file `base` with every actuator limit scaled by `scale` (its failures kept,
 /// `[sweep]` removed), for a limit sweep.
 pub fn scaled_text(base: &Scenario, scale: f64, note: &str) -> String {
-    let mut doc: DocumentMut = base.text.parse().expect("a validated scenario is valid TOML");
+    let mut doc: DocumentMut = base.text().parse().expect("a validated scenario is valid TOML");
     doc.remove("sweep");
     scale_limits(&mut doc, base, scale);
     format!("# {note}\n{doc}")
@@ -133,7 +133,7 @@ pub fn scaled_text(base: &Scenario, scale: f64, note: &str) -> String {
 /// substituted and `[sweep]` removed; with `mode`, `[allocation] mode` set to it. `note` is
 /// written as a comment at the top.
 pub fn variant_text(base: &Scenario, drawn: &Drawn, mode: Option<AllocationMode>, note: &str) -> String {
-    let mut doc: DocumentMut = base.text.parse().expect("a validated scenario is valid TOML");
+    let mut doc: DocumentMut = base.text().parse().expect("a validated scenario is valid TOML");
     doc.remove("sweep");
     if let Some(Item::Value(d)) = doc.get_mut("description") {
         if let Some(s) = d.as_str() {
@@ -153,7 +153,7 @@ pub fn variant_text(base: &Scenario, drawn: &Drawn, mode: Option<AllocationMode>
         }
         doc["allocation"]["mode"] = value(mode.name());
     }
-    let singletons = base.config.schedule.units.len() == base.config.limits.lower.len();
+    let singletons = base.config().schedule.units.len() == base.config().limits.lower.len();
     let mut failures = ArrayOfTables::new();
     for e in &drawn.events {
         for (k, &u) in e.units.iter().enumerate() {

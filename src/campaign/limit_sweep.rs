@@ -163,7 +163,7 @@ pub fn run(
     jobs: usize,
     progress: &Progress,
 ) -> Result<LimitSweep, CampaignError> {
-    let limits = &sc.config.limits;
+    let limits = &sc.config().limits;
     if !limits.any() {
         return Err(CampaignError::Input(format!(
             "{}: no actuator limits to scale; give the scenario a [limits] table",
@@ -212,7 +212,7 @@ pub fn run(
         .map(|&m| breakdown(m, &points.iter().filter(|p| p.allocation == m).collect::<Vec<_>>()))
         .collect();
     let (system, outputs) = sc
-        .config
+        .config()
         .system
         .plant()
         .map(|p| (p.name().to_string(), p.output_names()))

@@ -190,7 +190,7 @@ pub struct Campaign {
 impl Campaign {
     /// Checks that the scenario has a `[sweep]` table and the options make sense.
     pub fn new(base: Scenario, manifest: Manifest) -> Result<Self, CampaignError> {
-        let Some(sweep) = base.config.sweep.clone() else {
+        let Some(sweep) = base.config().sweep.clone() else {
             return Err(CampaignError::Input(format!(
                 "{}: no [sweep] table; a campaign draws its variants from the ranges in [sweep] (see docs/scenarios.md)",
                 base.path
@@ -214,7 +214,7 @@ impl Campaign {
 
     /// What draw `i` chose.
     pub fn drawn(&self, i: u64) -> Drawn {
-        draw::draw(&self.sweep, self.base.config.timing.duration, self.manifest.seed, i)
+        draw::draw(&self.sweep, self.base.config().timing.duration, self.manifest.seed, i)
     }
 
     fn note(&self, i: u64) -> String {

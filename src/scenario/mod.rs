@@ -57,14 +57,18 @@ impl std::fmt::Display for ScenarioError {
 
 impl std::error::Error for ScenarioError {}
 
-/// A loaded, validated scenario.
+/// A loaded, validated scenario: its file as parsed and the configuration validated from it.
+/// The two are one source of truth: they are private, and [`Scenario::edit`] changes the file
+/// only through validation, so a configuration never describes another file.
 #[derive(Debug, Clone)]
 pub struct Scenario {
+    /// the name runs and outputs are labelled with (the file stem)
     pub name: String,
+    /// the file it was read from, for messages
     pub path: String,
-    pub text: String,
-    pub file: ScenarioFile,
-    pub config: ScenarioConfig,
+    text: String,
+    file: ScenarioFile,
+    config: ScenarioConfig,
 }
 
 /// Choices the command line can override.
@@ -120,16 +124,36 @@ pub fn parse(name: &str, file: &str, text: &str) -> Result<Scenario, ScenarioErr
 }
 
 impl Scenario {
-    /// Validates `self.file` again after it was edited in code (tests, benches, campaigns'
-    /// variants): [`Scenario::build`] runs what `config` holds, not the file.
-    pub fn revalidate(&mut self) -> Result<(), ScenarioError> {
+    /// The source text the scenario was parsed from (an edited scenario keeps its source's
+    /// text: the runs' logs record the file a scenario came from).
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    /// The file as parsed (and as edited through [`Scenario::edit`]).
+    pub fn file(&self) -> &ScenarioFile {
+        &self.file
+    }
+
+    /// The validated configuration of [`Scenario::file`]: what [`Scenario::build`] runs.
+    pub fn config(&self) -> &ScenarioConfig {
+        &self.config
+    }
+
+    /// Edits the file in code (tests, benches: a shortened run, moved failures) and validates
+    /// the result; on an error the scenario is left as it was. The `[sweep]` ranges are kept
+    /// as validated from the source.
+    pub fn edit(&mut self, change: impl FnOnce(&mut ScenarioFile)) -> Result<(), ScenarioError> {
+        let mut file = self.file.clone();
+        change(&mut file);
         let loc = Locator {
             file: self.path.clone(),
             text: &self.text,
         };
-        let sweep = self.config.sweep.take();
-        self.config = config::validate(&self.file, &loc)?;
-        self.config.sweep = sweep;
+        let mut config = config::validate(&file, &loc)?;
+        config.sweep = self.config.sweep.clone();
+        self.file = file;
+        self.config = config;
         Ok(())
     }
 

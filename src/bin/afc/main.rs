@@ -191,7 +191,7 @@ fn default_out(sc: &Scenario, out: Option<PathBuf>) -> PathBuf {
 /// The table of `reports` followed by the status of each stopped run and its fallbacks.
 fn table(sc: &Scenario, reports: &[&RunReport]) -> String {
     let summaries: Vec<&afc::metrics::Summary> = reports.iter().map(|r| &r.summary).collect();
-    let mut text = table::table(&sc.config.description, &summaries, &reports[0].summary.patterns_left_out);
+    let mut text = table::table(&sc.config().description, &summaries, &reports[0].summary.patterns_left_out);
     for r in reports {
         for line in r.status_lines() {
             text.push_str(&line);
@@ -217,7 +217,7 @@ fn run(args: RunArgs, allocation: Option<AllocationMode>) -> Result<Status, Fail
     } = args;
     let sc = load(&scenario)?;
     let out = default_out(&sc, out);
-    let mode = allocation.unwrap_or(sc.config.allocation.mode);
+    let mode = allocation.unwrap_or(sc.config().allocation.mode);
     let report = execute(&sc, mode, solver, &out, csv, &Progress::new(quiet))?;
     let table = table(&sc, &[&report]);
     if json {
@@ -257,7 +257,7 @@ fn compare(args: RunArgs) -> Result<Status, Failure> {
             .map(|p| read_trace(p))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| Failure::Run(e.to_string()))?;
-        let limits = (&sc.config.limits.lower[..], &sc.config.limits.upper[..]);
+        let limits = (&sc.config().limits.lower[..], &sc.config().limits.upper[..]);
         compare_figure(&[("fixed", &traces[0]), ("qp", &traces[1])], limits, &compare_svg)
             .and_then(|svg| afc::record::write_atomic(&compare_svg, svg.as_bytes()))
             .map_err(|e| Failure::Run(e.to_string()))?;
@@ -295,7 +295,7 @@ fn list() -> Result<Status, Failure> {
     let mut rows: Vec<(String, String)> = Vec::new();
     for (name, text) in builtin::SCENARIOS {
         let sc = scenario::parse(name, &format!("scenarios/{name}.toml"), text)?;
-        rows.push((name.to_string(), sc.config.description.clone()));
+        rows.push((name.to_string(), sc.config().description.clone()));
     }
     if let Ok(dir) = std::fs::read_dir("scenarios") {
         let mut extra: Vec<PathBuf> = dir
@@ -309,7 +309,7 @@ fn list() -> Result<Status, Failure> {
                 continue;
             }
             match scenario::load(&p) {
-                Ok(sc) => rows.push((stem, sc.config.description.clone())),
+                Ok(sc) => rows.push((stem, sc.config().description.clone())),
                 Err(e) => rows.push((stem, format!("(invalid: {e})"))),
             }
         }
