@@ -149,6 +149,7 @@ mod kkt;
 mod linalg;
 mod problem;
 mod qp;
+mod rank;
 mod small;
 
 pub use fixed::{FixedAllocator, FixedRule};

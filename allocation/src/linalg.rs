@@ -1,11 +1,9 @@
 //! Small dense kernels that work in caller-provided storage, so the control loop never
 //! allocates. Matrices here are robot-sized (n ≤ 6, h ≤ 12).
 
+use crate::rank::RANK_TOL;
 use crate::small::{columns, free_gram, map_row, with_small_n, Chol, Gram};
 use nalgebra::{DMatrix, DVector};
-
-/// A pivot below `RANK_TOL` times the largest diagonal entry counts as zero (rank deficiency).
-pub(crate) const RANK_TOL: f64 = 1e-10;
 
 /// In-place Cholesky `G = L Lᵀ` of the leading `k × k` block (lower triangle holds `L`).
 /// Returns `false` if a pivot is not positive relative to the largest diagonal entry.

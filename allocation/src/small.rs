@@ -7,7 +7,7 @@
 //! a free set's Gram matrix (the exact evaluation, the fixed `pinv` map, the active-set solver's
 //! linear-dependence test) goes through these functions, so they all make the same decision.
 
-use crate::linalg::RANK_TOL;
+use crate::rank::RANK_TOL;
 
 /// Largest force dimension with a fixed-size kernel (and the active-set fast path).
 pub(crate) const SMALL_N: usize = 6;
