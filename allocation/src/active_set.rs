@@ -16,8 +16,8 @@
 //! Every point is recomputed from `(S, p, t)` — a Gram matrix and a Cholesky factor of size
 //! `n` — rather than updated, so no error accumulates over the iterations.
 
+use crate::problem::RowState;
 use crate::small::{dot, Chol, Gram};
-use crate::RowState;
 
 /// The problem data of one solve, borrowed from the allocator.
 pub(crate) struct View<'a, const N: usize> {

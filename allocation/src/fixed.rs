@@ -1,7 +1,8 @@
 //! Fixed allocation rules `A = H (B H)⁺` (thesis §4.3.2, §6.2.2; docs/mathematics.md, "Fixed allocation").
 
+use crate::error::AllocError;
 use crate::linalg::{lu_in_place, lu_solve_in_place, weighted_pinv_into, MAX_N};
-use crate::{AllocError, LocalMap, RowState};
+use crate::problem::{LocalMap, RowState};
 use nalgebra::{DMatrix, DVector};
 
 /// A named design-matrix rule. Indices are *local*: columns of the `B` handed to the allocator.
@@ -139,6 +140,7 @@ impl FixedAllocator {
         })
     }
 
+    /// The rule this allocator evaluates.
     pub fn rule(&self) -> &FixedRule {
         &self.rule
     }

@@ -9,7 +9,7 @@
 //! A wrong solution fails both. The report holds relative residuals.
 
 use crate::linalg::{cholesky_in_place, cholesky_solve_in_place, MAX_N};
-use crate::Bounds;
+use crate::problem::Bounds;
 use nalgebra::{DMatrix, DVector};
 
 /// Relative KKT residuals; all are ≈ 0 at an optimum.
@@ -28,6 +28,7 @@ pub struct KktReport {
 }
 
 impl KktReport {
+    /// The largest of the residuals: what must be small for the point to be optimal.
     pub fn worst(&self) -> f64 {
         self.stationarity.max(self.primal).max(self.dual).max(self.force)
     }

@@ -143,30 +143,27 @@
 // so that NaN fails every check.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+// Layers, bottom to top: rank, small, linalg (kernels); error, problem, settings, solution
+// (data); kkt, fixed; active_set, evaluation, clarabel_stage (the QP's stages); qp.
 mod active_set;
+mod clarabel_stage;
+mod error;
+mod evaluation;
 mod fixed;
 mod kkt;
 mod linalg;
 mod problem;
 mod qp;
 mod rank;
+mod settings;
 mod small;
+mod solution;
 
+pub use error::AllocError;
 pub use fixed::{FixedAllocator, FixedRule};
 pub use kkt::{kkt_residuals, KktReport};
 pub use linalg::{all_finite, non_finite_poison, weighted_pinv_into, GramFactor, MAX_N};
 pub use problem::{limit_and_rate_box, Bounds, BoxPriority, LocalMap, RowState};
-pub use qp::{ClarabelStatus, QpAllocator, QpCounters, QpSettings, QpSolution, SolvePath, SolverChoice};
-
-/// Errors of the allocation crate. Every variant says what was wrong with the input.
-#[derive(Debug, thiserror::Error, Clone, PartialEq)]
-pub enum AllocError {
-    #[error("dimension mismatch: {what}: expected {expected}, got {got}")]
-    Dimension { what: &'static str, expected: usize, got: usize },
-    #[error("invalid {what}: {why}")]
-    Invalid { what: &'static str, why: String },
-    #[error("the effective matrix B·H is rank deficient (rank < {n}): the rule cannot deliver every force")]
-    RankDeficient { n: usize },
-    #[error("clarabel setup failed: {0}")]
-    Solver(String),
-}
+pub use qp::QpAllocator;
+pub use settings::{QpSettings, SolverChoice};
+pub use solution::{ClarabelStatus, QpCounters, QpSolution, SolvePath};

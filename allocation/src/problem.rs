@@ -5,7 +5,9 @@ use nalgebra::{DMatrix, DVector};
 /// Per-actuator box `lo ≤ u ≤ hi`; `±∞` marks a side without a limit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bounds {
+    /// `lo`, one entry per actuator (`−∞`: no lower limit)
     pub lower: DVector<f64>,
+    /// `hi`, one entry per actuator (`+∞`: no upper limit)
     pub upper: DVector<f64>,
 }
 
@@ -18,10 +20,12 @@ impl Bounds {
         }
     }
 
+    /// The number of actuators.
     pub fn len(&self) -> usize {
         self.lower.len()
     }
 
+    /// No actuator at all.
     pub fn is_empty(&self) -> bool {
         self.lower.is_empty()
     }
@@ -58,12 +62,16 @@ pub fn limit_and_rate_box(lo: f64, hi: f64, prev: f64, step: f64, priority: BoxP
 /// Where a row of an allocation sits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowState {
+    /// not pinned: its effort is solved from the demand
     Free,
+    /// pinned at its lower bound
     AtLower,
+    /// pinned at its upper bound
     AtUpper,
 }
 
 impl RowState {
+    /// At a bound (a member of the active set).
     pub fn is_active(self) -> bool {
         !matches!(self, RowState::Free)
     }
@@ -80,10 +88,12 @@ pub struct LocalMap {
     pub map: DMatrix<f64>,
     /// `h`
     pub offset: DVector<f64>,
+    /// `h`: which rows are free and which are pinned at a bound
     pub rows: Vec<RowState>,
 }
 
 impl LocalMap {
+    /// The zero map of `h` actuators and `n` forces, every row free.
     pub fn zeros(h: usize, n: usize) -> Self {
         Self {
             map: DMatrix::zeros(h, n),
@@ -105,7 +115,31 @@ impl LocalMap {
         self.rows.copy_from_slice(&other.rows);
     }
 
+    /// The number of rows at a bound.
     pub fn active_count(&self) -> usize {
         self.rows.iter().filter(|r| r.is_active()).count()
     }
+}
+
+/// The data of one QP solve, borrowed from the allocator by the stages that solve it (the
+/// exact evaluation, Clarabel).
+pub(crate) struct QpData<'a> {
+    /// `n × h` effectiveness
+    pub b: &'a DMatrix<f64>,
+    /// `d`
+    pub demand: &'a DVector<f64>,
+    /// the box of this solve
+    pub bounds: &'a Bounds,
+    /// `u_p`
+    pub preferred: &'a DVector<f64>,
+    /// the diagonal of `W`
+    pub weights: &'a DVector<f64>,
+    /// `1 / w_j`
+    pub inv_weights: &'a [f64],
+    /// which upper sides are finite (fixed at construction)
+    pub finite_upper: &'a [bool],
+    /// which lower sides are finite (fixed at construction)
+    pub finite_lower: &'a [bool],
+    /// ρ_s
+    pub slack_weight: f64,
 }

@@ -1,129 +1,40 @@
-//! The QP allocator: closed-form interior check, the warm-started dual active-set fast path,
-//! Clarabel with active-set polishing, and a counted fallback. See the crate docs for the
-//! mathematics.
+//! The QP allocator: the order of its paths — closed-form interior check, the warm-started
+//! dual active-set fast path, Clarabel with active-set polishing, and a counted fallback — and
+//! the KKT verification every answer passes. The mathematics is in the crate docs; the exact
+//! evaluation of a set is `evaluation`, Clarabel's two stages are `clarabel_stage`, the dual
+//! active-set method is `active_set`.
 
 use crate::active_set::{self, Params, StageEnd, View, Work};
-use crate::linalg::{all_finite, cholesky_solve_in_place, weighted_pinv_into, MAX_N};
-use crate::small::{columns, dot, free_gram, map_row, with_small_n, SMALL_N};
-use crate::{AllocError, Bounds, LocalMap, RowState};
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use crate::clarabel_stage::Clarabel;
+use crate::error::AllocError;
+use crate::evaluation::Evaluation;
+use crate::linalg::{all_finite, MAX_N};
+use crate::problem::{Bounds, LocalMap, QpData, RowState};
+use crate::settings::{QpSettings, SolverChoice};
+use crate::small::{columns, with_small_n, SMALL_N};
+use crate::solution::{QpCounters, QpSolution, SolvePath};
 use nalgebra::{DMatrix, DVector};
 
-/// Clarabel's own termination status, kept as data in every [`QpSolution`].
-pub type ClarabelStatus = clarabel::solver::SolverStatus;
-
-/// Which solver answers a QP: the closed-form interior check, then the exact active-set fast
-/// path, then Clarabel when the fast path cannot certify its answer (`Auto`); or Clarabel on
-/// every solve (`Clarabel`, the reference).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "serde", derive(serde::Deserialize, serde::Serialize), serde(rename_all = "snake_case"))]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-pub enum SolverChoice {
-    #[default]
-    Auto,
-    Clarabel,
-}
-
-impl SolverChoice {
-    pub fn name(self) -> &'static str {
-        match self {
-            SolverChoice::Auto => "auto",
-            SolverChoice::Clarabel => "clarabel",
+/// The borrowed problem data of an allocator — a macro rather than a method, so that the
+/// borrow covers only the data fields and the stages' own state stays free to change.
+macro_rules! data_of {
+    ($qp:expr) => {
+        QpData {
+            b: &$qp.b,
+            demand: &$qp.demand,
+            bounds: &$qp.bounds,
+            preferred: &$qp.preferred,
+            weights: &$qp.weights,
+            inv_weights: &$qp.inv_weights,
+            finite_upper: &$qp.finite_upper,
+            finite_lower: &$qp.finite_lower,
+            slack_weight: $qp.settings.slack_weight,
         }
-    }
+    };
 }
 
-/// Settings of a [`QpAllocator`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct QpSettings {
-    /// ρ_s, the weight of the force slack. Only the rank-deficient (unattainable) case uses it.
-    pub slack_weight: f64,
-    /// `Clarabel` skips the closed-form interior check and runs Clarabel on every solve.
-    pub solver: SolverChoice,
-    /// Clarabel's gap and feasibility tolerances. Tight, because its stopping tests are relative
-    /// and the polish step needs the right active set; the polish then makes the answer exact.
-    pub solver_tolerance: f64,
-    /// Relative tolerance of the KKT verification of a candidate active set.
-    pub verify_tolerance: f64,
-    /// Clarabel's iteration limit.
-    pub max_iterations: u32,
-    /// The active-set fast path's budget (evaluations, both stages together); past it the
-    /// solve goes to Clarabel. 0 disables the fast path (`Auto` is then closed form → Clarabel).
-    pub max_active_set_iterations: u32,
-}
-
-impl Default for QpSettings {
-    fn default() -> Self {
-        Self {
-            slack_weight: 1e6,
-            solver: SolverChoice::Auto,
-            solver_tolerance: 1e-10,
-            verify_tolerance: 1e-9,
-            max_iterations: 100,
-            max_active_set_iterations: 64,
-        }
-    }
-}
-
-/// How a solution was obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SolvePath {
-    /// The unconstrained minimizer was inside the box: it is the solution (convexity).
-    ClosedForm,
-    /// The dual active-set method (crate docs, "Fast path") found the active set, warm-started
-    /// from the previous solve's; the free rows were re-solved exactly and verified (KKT).
-    ActiveSet,
-    /// Clarabel found the active set; the free rows were re-solved exactly and verified (KKT).
-    Clarabel,
-    /// Clarabel returned neither `Solved` nor `AlmostSolved`, or its active set failed
-    /// verification: the
-    /// unconstrained solution was clipped into the box and the free rows re-solved, repeatedly,
-    /// until no free row violates a bound. Feasible, not guaranteed optimal. Counted.
-    Fallback,
-}
-
-/// The result of one solve. `u = local_map · d + offset` holds to rounding.
-#[derive(Debug, Clone, PartialEq)]
-pub struct QpSolution {
-    pub u: DVector<f64>,
-    /// `λ`, the multiplier of `B u + ξ = d` (equal to `ρ_s ξ` when the demand is unattainable).
-    pub force_multiplier: DVector<f64>,
-    /// `ν_j = b_jᵀλ − w_j(u_j − u_p,j)`: ≥ 0 at an upper bound, ≤ 0 at a lower one, 0 when free.
-    pub bound_multiplier: DVector<f64>,
-    /// `ξ = d − B u`, the force the allocation does not deliver.
-    pub residual: DVector<f64>,
-    pub path: SolvePath,
-    /// Clarabel's status when Clarabel ran on this solve (of its last stage).
-    pub clarabel_status: Option<ClarabelStatus>,
-    /// The status of Clarabel's stage 1 (hard equality) when Clarabel ran: anything but
-    /// `Solved`/`AlmostSolved` sent the solve to stage 2, i.e. made the demand count as
-    /// unattainable — `PrimalInfeasible` is the proof, `MaxIterations` and the like are not.
-    pub clarabel_exact_status: Option<ClarabelStatus>,
-    pub clarabel_iterations: u32,
-    /// Evaluations the active-set fast path made on this solve (0 when it did not run): one
-    /// per working-set change.
-    pub active_set_iterations: u32,
-    /// The free columns of `B` did not have rank n: the demand was not attainable.
-    pub unattainable: bool,
-}
-
-/// Running totals over the life of an allocator.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct QpCounters {
-    pub solves: u64,
-    pub closed_form: u64,
-    /// answered by the active-set fast path
-    pub active_set: u64,
-    /// the fast path ran but could not certify an answer (iteration budget, a borderline
-    /// attainability decision, a failed verification), so Clarabel answered
-    pub active_set_rejected: u64,
-    pub clarabel: u64,
-    pub fallbacks: u64,
-}
-
-/// One QP allocator per failure pattern: a persistent Clarabel solver whose data is updated in
-/// place (presolve off), plus preallocated workspaces. After [`QpAllocator::new`] no solve on
+/// One QP allocator per failure pattern: two persistent Clarabel stages whose data is updated
+/// in place (presolve off), plus preallocated workspaces. After [`QpAllocator::new`] no solve on
 /// the closed-form or the active-set path allocates.
 ///
 /// The active-set path starts from the previous solve's active set ([`warm_start`](Self::warm_start)),
@@ -148,10 +59,9 @@ pub struct QpAllocator {
     pub preferred: DVector<f64>,
     finite_upper: Vec<bool>,
     finite_lower: Vec<bool>,
-    /// hard equality `B u = d`: the answer whenever the demand is attainable
-    exact: ClarabelStage,
-    /// slack eliminated, weight ρ_s: the least-violation answer when it is not
-    slack: ClarabelStage,
+    /// Clarabel's two stages (hard equality, then slack)
+    clarabel: Clarabel,
+    /// Clarabel's unpolished `u` of the last solve that ran it
     raw: DVector<f64>,
     /// the demand is known to be unattainable (stage 1 found no solution): every free set is
     /// solved with the ρ_s-regularized map, i.e. the slack QP exactly
@@ -160,25 +70,12 @@ pub struct QpAllocator {
     warm: Vec<RowState>,
     /// the last solve's demand was unattainable (its stage-2 set is the warm start of stage 2)
     warm_unattainable: bool,
+    /// the fast path's working set and per-row values
     fast: Work,
-    /// largest stationarity term of the last exact evaluation (scale of the multiplier test)
-    scale: f64,
-    // workspaces
+    /// the candidate active set being evaluated (the answer's, after a solve)
     rows: Vec<RowState>,
-    free: Vec<bool>,
-    g: DMatrix<f64>,
-    rhs: DVector<f64>,
-    local: LocalMap,
-    /// the local map of the last exact evaluation is not formed yet ([`Self::local_map`] forms
-    /// it from `map_b`, `map_preferred`, `map_shift` and the solution); its rows are always
-    /// current
-    map_due: bool,
-    /// of the last exact evaluation, for the map formed on request: `B`, `u_p` and
-    /// `s = d − r = B_S u_S + B_Fr u_p,Fr`
-    map_b: DMatrix<f64>,
-    map_preferred: DVector<f64>,
-    map_shift: DVector<f64>,
-    solution: QpSolution,
+    /// the evaluation of `rows`: the solution, its local map and the multiplier scale
+    eval: Evaluation,
     counters: QpCounters,
 }
 
@@ -229,20 +126,7 @@ impl QpAllocator {
         }
         let finite_upper: Vec<bool> = structure.upper.iter().map(|x| x.is_finite()).collect();
         let finite_lower: Vec<bool> = structure.lower.iter().map(|x| x.is_finite()).collect();
-        let exact = ClarabelStage::new(Formulation::Exact, n, h, &weights, &finite_upper, &finite_lower, &settings)?;
-        let slack = ClarabelStage::new(Formulation::Slack, n, h, &weights, &finite_upper, &finite_lower, &settings)?;
-        let solution = QpSolution {
-            u: DVector::zeros(h),
-            force_multiplier: DVector::zeros(n),
-            bound_multiplier: DVector::zeros(h),
-            residual: DVector::zeros(n),
-            path: SolvePath::ClosedForm,
-            clarabel_status: None,
-            clarabel_exact_status: None,
-            clarabel_iterations: 0,
-            active_set_iterations: 0,
-            unattainable: false,
-        };
+        let clarabel = Clarabel::new(n, h, &weights, &finite_upper, &finite_lower, &settings)?;
         Ok(Self {
             n,
             h,
@@ -255,46 +139,41 @@ impl QpAllocator {
             preferred: DVector::zeros(h),
             finite_upper,
             finite_lower,
-            exact,
-            slack,
+            clarabel,
             raw: DVector::zeros(h),
             slack_mode: false,
             warm: vec![RowState::Free; h],
             warm_unattainable: false,
             fast: Work::new(h),
-            scale: 1.0,
             rows: vec![RowState::Free; h],
-            free: vec![true; h],
-            g: DMatrix::zeros(n, n),
-            rhs: DVector::zeros(n),
-            local: LocalMap::zeros(h, n),
-            map_due: false,
-            map_b: DMatrix::zeros(n, h),
-            map_preferred: DVector::zeros(h),
-            map_shift: DVector::zeros(n),
-            solution,
+            eval: Evaluation::new(n, h),
             counters: QpCounters::default(),
         })
     }
 
+    /// The settings this allocator was built with (and the solver last set).
     pub fn settings(&self) -> &QpSettings {
         &self.settings
     }
 
+    /// Chooses the solver of the following solves (the other settings stay).
     pub fn set_solver(&mut self, solver: SolverChoice) {
         self.settings.solver = solver;
     }
 
+    /// The diagonal of `W`.
     pub fn weights(&self) -> &DVector<f64> {
         &self.weights
     }
 
+    /// `(n, h)`: forces and actuators.
     pub fn dims(&self) -> (usize, usize) {
         (self.n, self.h)
     }
 
+    /// The last solve's answer (or the point of the last [`remap`](Self::remap)).
     pub fn solution(&self) -> &QpSolution {
-        &self.solution
+        &self.eval.solution
     }
 
     /// The local map at the last solve's active set. With the exact problem (the demand
@@ -304,15 +183,16 @@ impl QpAllocator {
     /// [`b`](Self::b), [`demand`](Self::demand) or [`preferred`](Self::preferred) do not
     /// change it).
     pub fn local_map(&mut self) -> &LocalMap {
-        self.form_map();
-        &self.local
+        self.eval.form_map(&self.inv_weights);
+        &self.eval.local
     }
 
     /// The last solve's active set (the rows of its local map), without forming the map.
     pub fn active_rows(&self) -> &[RowState] {
-        &self.local.rows
+        &self.eval.local.rows
     }
 
+    /// The running totals since construction.
     pub fn counters(&self) -> QpCounters {
         self.counters
     }
@@ -349,19 +229,19 @@ impl QpAllocator {
     pub fn solve(&mut self) -> Result<&QpSolution, AllocError> {
         self.check_data()?;
         self.counters.solves += 1;
-        self.solution.clarabel_status = None;
-        self.solution.clarabel_exact_status = None;
-        self.solution.clarabel_iterations = 0;
-        self.solution.active_set_iterations = 0;
+        self.eval.solution.clarabel_status = None;
+        self.eval.solution.clarabel_exact_status = None;
+        self.eval.solution.clarabel_iterations = 0;
+        self.eval.solution.active_set_iterations = 0;
         self.slack_mode = false;
         self.solve_paths();
         self.warm.copy_from_slice(&self.rows);
-        self.warm_unattainable = self.solution.unattainable;
-        Ok(&self.solution)
+        self.warm_unattainable = self.eval.solution.unattainable;
+        Ok(&self.eval.solution)
     }
 
     /// Closed form → active set → Clarabel (+ polish) → fallback; leaves the answer in
-    /// `self.solution`, `self.local` and `self.rows`.
+    /// `self.eval` (solution and local map) and `self.rows`.
     fn solve_paths(&mut self) {
         if self.settings.solver == SolverChoice::Auto {
             let fast = self.settings.max_active_set_iterations > 0 && self.n <= SMALL_N;
@@ -374,10 +254,10 @@ impl QpAllocator {
             if fast {
                 if self.active_set() {
                     if !self.slack_mode && !self.rows.iter().any(|r| r.is_active()) {
-                        self.solution.path = SolvePath::ClosedForm;
+                        self.eval.solution.path = SolvePath::ClosedForm;
                         self.counters.closed_form += 1;
                     } else {
-                        self.solution.path = SolvePath::ActiveSet;
+                        self.eval.solution.path = SolvePath::ActiveSet;
                         self.counters.active_set += 1;
                     }
                     return;
@@ -393,52 +273,26 @@ impl QpAllocator {
         self.counters.clarabel += 1;
         // Stage 1: hard equality. Stage 2 (slack) only when stage 1 finds no solution, which
         // is how an unattainable demand shows itself.
-        let mut status = self.exact.solve(
-            &self.b,
-            &self.demand,
-            &self.bounds,
-            &self.preferred,
-            &self.weights,
-            &self.finite_upper,
-            &self.finite_lower,
-            self.settings.slack_weight,
-        );
-        self.solution.clarabel_exact_status = Some(status);
-        let mut iterations = self.exact.solver.info.iterations;
-        let mut stage_is_exact = true;
-        if !matches!(status, ClarabelStatus::Solved | ClarabelStatus::AlmostSolved) {
-            status = self.slack.solve(
-                &self.b,
-                &self.demand,
-                &self.bounds,
-                &self.preferred,
-                &self.weights,
-                &self.finite_upper,
-                &self.finite_lower,
-                self.settings.slack_weight,
-            );
-            iterations += self.slack.solver.info.iterations;
-            stage_is_exact = false;
+        let run = self.clarabel.solve(&data_of!(self));
+        if run.slack {
             self.slack_mode = true;
         }
-        self.solution.clarabel_status = Some(status);
-        self.solution.clarabel_iterations = iterations;
-        let usable = matches!(status, ClarabelStatus::Solved | ClarabelStatus::AlmostSolved);
-        let stage = if stage_is_exact { &self.exact } else { &self.slack };
+        self.eval.solution.clarabel_exact_status = Some(run.exact_status);
+        self.eval.solution.clarabel_status = Some(run.status);
+        self.eval.solution.clarabel_iterations = run.iterations;
+        let usable = run.usable();
         if usable {
-            stage.active_set(&self.finite_upper, &self.finite_lower, &mut self.rows);
-            for j in 0..self.h {
-                self.raw[j] = stage.solver.solution.x[j];
-            }
+            self.clarabel
+                .read_answer(&run, &self.finite_upper, &self.finite_lower, &mut self.rows, &mut self.raw);
         } else {
             self.rows.iter_mut().for_each(|r| *r = RowState::Free);
         }
         if usable && self.refine_active_set() {
-            self.solution.path = SolvePath::Clarabel;
+            self.eval.solution.path = SolvePath::Clarabel;
             return;
         }
         self.fallback();
-        self.solution.path = SolvePath::Fallback;
+        self.eval.solution.path = SolvePath::Fallback;
         self.counters.fallbacks += 1;
     }
 
@@ -446,7 +300,7 @@ impl QpAllocator {
     fn closed_form(&mut self) -> bool {
         self.rows.iter_mut().for_each(|r| *r = RowState::Free);
         if self.evaluate_candidate(false) {
-            self.solution.path = SolvePath::ClosedForm;
+            self.eval.solution.path = SolvePath::ClosedForm;
             self.counters.closed_form += 1;
             true
         } else {
@@ -460,15 +314,15 @@ impl QpAllocator {
     /// when anything could not be certified (the caller then runs Clarabel).
     fn active_set(&mut self) -> bool {
         let ok = with_small_n!(self.n, N => self.active_set_small::<N>(), _ => false);
-        self.solution.active_set_iterations = self.fast.iterations;
-        ok && self.evaluate_candidate(true) && (self.solution.unattainable || self.demand_met())
+        self.eval.solution.active_set_iterations = self.fast.iterations;
+        ok && self.evaluate_candidate(true) && (self.eval.solution.unattainable || self.demand_met())
     }
 
     /// An attainable answer meets the demand: `|ξ_i| ≤ FORCE_TOLERANCE` of the size of the
     /// terms of `(B u)_i` and `d_i` (the exact evaluation meets it by construction; this catches a
     /// free set whose Gram matrix passed the rank test but is too ill-conditioned to trust).
     fn demand_met(&self) -> bool {
-        let s = &self.solution;
+        let s = &self.eval.solution;
         let mut size = 0.0f64;
         for i in 0..self.n {
             let mut row = self.demand[i].abs();
@@ -586,9 +440,9 @@ impl QpAllocator {
     fn evaluate_candidate(&mut self, check_duals: bool) -> bool {
         self.solve_free_rows();
         let tol = self.settings.verify_tolerance;
-        let s = &self.solution;
+        let s = &self.eval.solution;
         // One scale for the multiplier test: the largest stationarity term.
-        let scale = self.scale;
+        let scale = self.eval.scale;
         for j in 0..self.h {
             let nu = s.bound_multiplier[j];
             let ok = match self.rows[j] {
@@ -632,8 +486,8 @@ impl QpAllocator {
             let mut changed = false;
             for j in 0..self.h {
                 let (lo, hi) = (self.bounds.lower[j], self.bounds.upper[j]);
-                let u = self.solution.u[j];
-                let nu = self.solution.bound_multiplier[j];
+                let u = self.eval.solution.u[j];
+                let nu = self.eval.solution.bound_multiplier[j];
                 let next = match self.rows[j] {
                     RowState::Free if u > hi + tol * (1.0 + hi.abs()) => RowState::AtUpper,
                     RowState::Free if u < lo - tol * (1.0 + lo.abs()) => RowState::AtLower,
@@ -653,250 +507,9 @@ impl QpAllocator {
         false
     }
 
-    /// The exact minimizer on the free rows for the active set in `self.rows` (crate docs):
-    /// solution, multipliers, residual and local map, and `self.scale`.
+    /// The exact evaluation of the candidate set in `self.rows` (module `evaluation`).
     fn solve_free_rows(&mut self) {
-        self.map_due = false;
-        with_small_n!(self.n, N => self.solve_free_rows_small::<N>(), _ => self.solve_free_rows_dyn())
-    }
-
-    /// Forms the local map of the last exact evaluation if it is due, as the eager evaluation
-    /// of the regularized (slack) case forms its own: rows `G⁻¹b_j/w_j` of the free set's
-    /// factor, offsets `u_p,j − A_j s` (so with `u_p = 0` and no row at a bound, `s = 0` and the
-    /// offsets are exactly 0, the pinv map's).
-    fn form_map(&mut self) {
-        if self.map_due {
-            with_small_n!(self.n, N => self.form_map_small::<N>(), _ => unreachable!("the dynamic sizes form the map eagerly"));
-            self.map_due = false;
-        }
-    }
-
-    fn form_map_small<const N: usize>(&mut self) {
-        let h = self.h;
-        let cols = columns::<N>(self.map_b.as_slice());
-        let rows = &self.local.rows[..];
-        let inv_w = &self.inv_weights[..h];
-        let f = free_gram(cols, |j| inv_w[j], |j| !rows[j].is_active(), 0.0)
-            .factor()
-            .expect("the free set's Gram matrix factored at the solve, from the same data");
-        let mut shift = [0.0; N];
-        shift.copy_from_slice(self.map_shift.as_slice());
-        let (map, offset, u) = (
-            self.local.map.as_mut_slice(),
-            self.local.offset.as_mut_slice(),
-            self.solution.u.as_slice(),
-        );
-        let up = self.map_preferred.as_slice();
-        for (j, b) in cols.iter().enumerate() {
-            if rows[j].is_active() {
-                for c in 0..N {
-                    map[c * h + j] = 0.0;
-                }
-                offset[j] = u[j];
-            } else {
-                // A_Fr row = (G⁻¹ b_j / w_j)ᵀ ; offset_Fr = u_p − A_Fr s
-                let a = map_row(&f, b, inv_w[j]);
-                for c in 0..N {
-                    map[c * h + j] = a[c];
-                }
-                offset[j] = up[j] - dot(&a, &shift);
-            }
-        }
-    }
-
-    /// [`solve_free_rows`](Self::solve_free_rows) with fixed-size kernels (`n ≤ SMALL_N`).
-    fn solve_free_rows_small<const N: usize>(&mut self) {
-        let h = self.h;
-        let cols = columns::<N>(self.b.as_slice());
-        let w = self.weights.as_slice();
-        let inv_w = |j: usize| self.inv_weights[j];
-        let rows = &self.rows[..];
-        let free = |j: usize| !rows[j].is_active();
-        let mut unattainable = self.slack_mode;
-        let exact = if self.slack_mode {
-            None
-        } else {
-            free_gram(cols, inv_w, free, 0.0).factor()
-        };
-        let f = match exact {
-            Some(f) => f,
-            None => {
-                unattainable = true;
-                let reg = 1.0 / self.settings.slack_weight;
-                free_gram(cols, inv_w, free, reg)
-                    .factor_regularized()
-                    .expect("the regularized Gram matrix of finite data is positive definite")
-            }
-        };
-        let (lo, hi, up) = (
-            self.bounds.lower.as_slice(),
-            self.bounds.upper.as_slice(),
-            self.preferred.as_slice(),
-        );
-        let sol = &mut self.solution;
-        let mut d = [0.0; N];
-        d.copy_from_slice(self.demand.as_slice());
-        // r = d − B_S u_S − B_Fr u_p,Fr
-        let mut r = d;
-        for (j, b) in cols.iter().enumerate() {
-            let base = match rows[j] {
-                RowState::AtUpper => hi[j],
-                RowState::AtLower => lo[j],
-                RowState::Free => up[j],
-            };
-            sol.u[j] = base;
-            for i in 0..N {
-                r[i] -= b[i] * base;
-            }
-        }
-        let lam = f.solve(&r);
-        sol.force_multiplier.copy_from_slice(&lam);
-        let mut resid = d;
-        let mut scale = 1e-300f64;
-        if !unattainable {
-            // The exact problem: u_Fr = u_p + W⁻¹B_Frᵀλ (= u_p + A_Fr r), the map formed only
-            // on request (`form_map`).
-            let (u, nu, inv_w) = (
-                &mut sol.u.as_mut_slice()[..h],
-                &mut sol.bound_multiplier.as_mut_slice()[..h],
-                &self.inv_weights[..h],
-            );
-            let (w, up, local_rows) = (&w[..h], &up[..h], &mut self.local.rows[..h]);
-            for (j, b) in cols.iter().enumerate() {
-                local_rows[j] = rows[j];
-                let bl = dot(b, &lam);
-                if free(j) {
-                    u[j] += bl * inv_w[j];
-                    nu[j] = 0.0;
-                } else {
-                    nu[j] = bl - w[j] * (u[j] - up[j]);
-                }
-                // (data checked finite: a plain comparison is `f64::max` here)
-                let (a, c) = (bl.abs(), (w[j] * (u[j] - up[j])).abs());
-                if a > scale {
-                    scale = a;
-                }
-                if c > scale {
-                    scale = c;
-                }
-                for i in 0..N {
-                    resid[i] -= b[i] * u[j];
-                }
-            }
-            sol.residual.copy_from_slice(&resid);
-            sol.unattainable = false;
-            self.scale = scale;
-            self.map_b.copy_from(&self.b);
-            self.map_preferred.copy_from(&self.preferred);
-            for i in 0..N {
-                self.map_shift[i] = d[i] - r[i];
-            }
-            self.map_due = true;
-            return;
-        }
-        // The regularized (slack) problem: its Gram matrix can be ill-conditioned, so u is
-        // evaluated through the map's own rows (and the map reproduces it to rounding).
-        let map = self.local.map.as_mut_slice();
-        let offset = self.local.offset.as_mut_slice();
-        for (j, b) in cols.iter().enumerate() {
-            self.local.rows[j] = rows[j];
-            let bl = dot(b, &lam);
-            if free(j) {
-                // u_Fr = u_p + A_Fr r ; offset_Fr = u_p − A_Fr (d − r)
-                let a = map_row(&f, b, self.inv_weights[j]);
-                for c in 0..N {
-                    map[c * h + j] = a[c];
-                }
-                let u = sol.u[j] + dot(&a, &r);
-                sol.u[j] = u;
-                offset[j] = u - dot(&a, &d);
-                sol.bound_multiplier[j] = 0.0;
-            } else {
-                for c in 0..N {
-                    map[c * h + j] = 0.0;
-                }
-                offset[j] = sol.u[j];
-                sol.bound_multiplier[j] = bl - w[j] * (sol.u[j] - up[j]);
-            }
-            scale = scale.max(bl.abs()).max((w[j] * (sol.u[j] - up[j])).abs());
-            for i in 0..N {
-                resid[i] -= b[i] * sol.u[j];
-            }
-        }
-        sol.residual.copy_from_slice(&resid);
-        sol.unattainable = unattainable;
-        self.scale = scale;
-    }
-
-    /// [`solve_free_rows`](Self::solve_free_rows) for any `n` (dynamic sizes).
-    fn solve_free_rows_dyn(&mut self) {
-        let (n, h) = (self.n, self.h);
-        for j in 0..h {
-            self.free[j] = !self.rows[j].is_active();
-            self.local.rows[j] = self.rows[j];
-        }
-        let mut unattainable = self.slack_mode;
-        if self.slack_mode || !weighted_pinv_into(&self.b, &self.weights, &self.free, 0.0, &mut self.g, &mut self.local.map) {
-            unattainable = true;
-            let reg = 1.0 / self.settings.slack_weight;
-            let ok = weighted_pinv_into(&self.b, &self.weights, &self.free, reg, &mut self.g, &mut self.local.map);
-            debug_assert!(ok, "regularized Gram matrix is positive definite");
-        }
-        // Bound values of the active rows and the offset c = B_S u_S + B_Fr u_p,Fr.
-        let sol = &mut self.solution;
-        for j in 0..h {
-            sol.u[j] = match self.rows[j] {
-                RowState::AtUpper => self.bounds.upper[j],
-                RowState::AtLower => self.bounds.lower[j],
-                RowState::Free => self.preferred[j],
-            };
-        }
-        // rhs = r = d − B_S u_S − B_Fr u_p
-        self.rhs.copy_from(&self.demand);
-        self.rhs.gemv(-1.0, &self.b, &sol.u, 1.0);
-        // λ = G⁻¹ r
-        let mut lam = [0.0f64; MAX_N];
-        lam[..n].copy_from_slice(self.rhs.as_slice());
-        cholesky_solve_in_place(&self.g, n, &mut lam[..n]);
-        for r in 0..n {
-            sol.force_multiplier[r] = lam[r];
-        }
-        // u_Fr = u_p + A_Fr r ; offset_Fr = u_p − A_Fr (d − r) ; offset_S = u_S
-        for j in 0..h {
-            if self.free[j] {
-                let mut ar = 0.0;
-                let mut ad = 0.0;
-                for r in 0..n {
-                    ar += self.local.map[(j, r)] * self.rhs[r];
-                    ad += self.local.map[(j, r)] * self.demand[r];
-                }
-                let up = sol.u[j];
-                sol.u[j] = up + ar;
-                self.local.offset[j] = up + ar - ad;
-            } else {
-                for r in 0..n {
-                    self.local.map[(j, r)] = 0.0;
-                }
-                self.local.offset[j] = sol.u[j];
-            }
-        }
-        sol.residual.copy_from(&self.demand);
-        sol.residual.gemv(-1.0, &self.b, &sol.u, 1.0);
-        for j in 0..h {
-            let bl: f64 = (0..n).map(|r| self.b[(r, j)] * lam[r]).sum();
-            sol.bound_multiplier[j] = if self.free[j] {
-                0.0
-            } else {
-                bl - self.weights[j] * (sol.u[j] - self.preferred[j])
-            };
-        }
-        sol.unattainable = unattainable;
-        let mut scale = 1e-300f64;
-        for j in 0..h {
-            let bl: f64 = (0..n).map(|r| self.b[(r, j)] * sol.force_multiplier[r]).sum();
-            scale = scale.max(bl.abs()).max((self.weights[j] * (sol.u[j] - self.preferred[j])).abs());
-        }
-        self.scale = scale;
+        self.eval.solve_free_rows(&data_of!(self), &self.rows, self.slack_mode);
     }
 
     /// Clip-and-refix from the current candidate: fix every free row that violates its box at
@@ -909,7 +522,7 @@ impl QpAllocator {
                 if self.rows[j].is_active() {
                     continue;
                 }
-                let u = self.solution.u[j];
+                let u = self.eval.solution.u[j];
                 if u > self.bounds.upper[j] {
                     self.rows[j] = RowState::AtUpper;
                     changed = true;
@@ -935,191 +548,3 @@ const FORCE_TOLERANCE: f64 = 1e-8;
 /// produces at the edge of the rate box) is still decided here — Clarabel's stage 1 is erratic
 /// exactly there (`AlmostSolved`, then a failed polish).
 const CERTIFICATE_TOLERANCE: f64 = 1e-11;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Formulation {
-    /// `min ½(u−u_p)ᵀW(u−u_p)  s.t.  B u = d,  box` — infeasible when `d` is unattainable.
-    Exact,
-    /// `min ½uᵀ(W + ρ_s BᵀB)u − (W u_p + ρ_s Bᵀd)ᵀu  s.t.  box` — the slack `ξ = d − Bu`
-    /// eliminated, so it is feasible for every demand and has no tiny coefficients.
-    Slack,
-}
-
-/// One persistent Clarabel solver and the buffers its in-place updates read from.
-struct ClarabelStage {
-    form: Formulation,
-    solver: DefaultSolver<f64>,
-    p_nz: Vec<f64>,
-    a_nz: Vec<f64>,
-    q_vec: Vec<f64>,
-    b_vec: Vec<f64>,
-    n_eq: usize,
-}
-
-impl ClarabelStage {
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        form: Formulation,
-        n: usize,
-        h: usize,
-        weights: &DVector<f64>,
-        finite_upper: &[bool],
-        finite_lower: &[bool],
-        settings: &QpSettings,
-    ) -> Result<Self, AllocError> {
-        let n_eq = if form == Formulation::Exact { n } else { 0 };
-        // P: diagonal W (exact) or the dense upper triangle of W + ρ_s BᵀB (slack).
-        let mut p_colptr = vec![0usize];
-        let mut p_rowval = Vec::new();
-        let mut p_nz = Vec::new();
-        for c in 0..h {
-            let first = if form == Formulation::Exact { c } else { 0 };
-            for r in first..=c {
-                p_rowval.push(r);
-                p_nz.push(if r == c { weights[c] } else { 0.0 });
-            }
-            p_colptr.push(p_rowval.len());
-        }
-        let p = CscMatrix::new(h, h, p_colptr, p_rowval, p_nz.clone());
-        // A: equality rows (B, dense: every entry structural so updates keep the pattern), then
-        // one row per finite bound: +u_j ≤ hi_j, −u_j ≤ −lo_j.
-        let mut colptr = vec![0usize];
-        let mut rowval = Vec::new();
-        let mut a_nz = Vec::new();
-        let mut box_row = n_eq;
-        for j in 0..h {
-            for r in 0..n_eq {
-                rowval.push(r);
-                a_nz.push(1.0);
-            }
-            if finite_upper[j] {
-                rowval.push(box_row);
-                a_nz.push(1.0);
-                box_row += 1;
-            }
-            if finite_lower[j] {
-                rowval.push(box_row);
-                a_nz.push(-1.0);
-                box_row += 1;
-            }
-            colptr.push(rowval.len());
-        }
-        let m = box_row;
-        let a = CscMatrix::new(m, h, colptr, rowval, a_nz.clone());
-        let mut cones = Vec::new();
-        if n_eq > 0 {
-            cones.push(SupportedConeT::ZeroConeT(n_eq));
-        }
-        if m > n_eq {
-            cones.push(SupportedConeT::NonnegativeConeT(m - n_eq));
-        }
-        let q_vec = vec![0.0; h];
-        let b_vec = vec![0.0; m];
-        let tol = settings.solver_tolerance;
-        let cl_settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
-            .tol_ktratio(tol.sqrt())
-            .max_iter(settings.max_iterations)
-            .build()
-            .map_err(|e| AllocError::Solver(e.to_string()))?;
-        let solver = DefaultSolver::new(&p, &q_vec, &a, &b_vec, &cones, cl_settings).map_err(|e| AllocError::Solver(e.to_string()))?;
-        Ok(Self {
-            form,
-            solver,
-            p_nz,
-            a_nz,
-            q_vec,
-            b_vec,
-            n_eq,
-        })
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn solve(
-        &mut self,
-        b: &DMatrix<f64>,
-        d: &DVector<f64>,
-        bounds: &Bounds,
-        preferred: &DVector<f64>,
-        w: &DVector<f64>,
-        finite_upper: &[bool],
-        finite_lower: &[bool],
-        rho: f64,
-    ) -> ClarabelStatus {
-        let (n, h) = b.shape();
-        let mut k = 0;
-        let mut ka = 0;
-        for c in 0..h {
-            match self.form {
-                Formulation::Exact => {
-                    self.p_nz[k] = w[c];
-                    k += 1;
-                    for r in 0..n {
-                        self.a_nz[ka] = b[(r, c)];
-                        ka += 1;
-                    }
-                    ka += finite_upper[c] as usize + finite_lower[c] as usize;
-                }
-                Formulation::Slack => {
-                    for r in 0..=c {
-                        let btb: f64 = (0..n).map(|i| b[(i, r)] * b[(i, c)]).sum();
-                        self.p_nz[k] = rho * btb + if r == c { w[c] } else { 0.0 };
-                        k += 1;
-                    }
-                }
-            }
-            let btd: f64 = (0..n).map(|i| b[(i, c)] * d[i]).sum();
-            self.q_vec[c] = -w[c] * preferred[c] - if self.form == Formulation::Slack { rho * btd } else { 0.0 };
-        }
-        let mut row = 0;
-        for r in 0..self.n_eq {
-            self.b_vec[row] = d[r];
-            row += 1;
-        }
-        for j in 0..h {
-            if finite_upper[j] {
-                self.b_vec[row] = bounds.upper[j];
-                row += 1;
-            }
-            if finite_lower[j] {
-                self.b_vec[row] = -bounds.lower[j];
-                row += 1;
-            }
-        }
-        let updated = self.solver.update_P(&self.p_nz).is_ok()
-            && (self.n_eq == 0 || self.solver.update_A(&self.a_nz).is_ok())
-            && self.solver.update_b(&self.b_vec).is_ok()
-            && self.solver.update_q(&self.q_vec).is_ok();
-        if !updated {
-            return ClarabelStatus::Unsolved;
-        }
-        self.solver.solve();
-        self.solver.solution.status
-    }
-
-    /// A box row is active when its dual exceeds its slack (the strict side of complementarity).
-    fn active_set(&self, finite_upper: &[bool], finite_lower: &[bool], rows: &mut [RowState]) {
-        let sol = &self.solver.solution;
-        let mut row = self.n_eq;
-        for j in 0..rows.len() {
-            rows[j] = RowState::Free;
-            if finite_upper[j] {
-                if sol.z[row] > sol.s[row] {
-                    rows[j] = RowState::AtUpper;
-                }
-                row += 1;
-            }
-            if finite_lower[j] {
-                if sol.z[row] > sol.s[row] {
-                    rows[j] = RowState::AtLower;
-                }
-                row += 1;
-            }
-        }
-    }
-}
