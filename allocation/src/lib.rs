@@ -73,10 +73,10 @@
 //! allocator runs the Goldfarb–Idnani dual active-set method (the method of DAQP), specialized
 //! to this problem: with `W` diagonal and only bound constraints, a working set `S` is solved
 //! through the `n × n` Gram matrix `G` of its free columns (the formula above), so one
-//! iteration is one `G`, one Cholesky factor and one pass over the rows — `O(h n²)`, about a
-//! hundred flops for 12 × 3. Each point is recomputed from `(S, pending row, its multiplier)`
-//! rather than updated, so nothing accumulates over the iterations (rank-one updates of a 3 × 3
-//! factor would save less than the pass over the rows costs).
+//! iteration is one `G`, one Cholesky factor and one pass over the rows — `O(h n²)`. Each point
+//! is recomputed from `(S, pending row, its multiplier)` rather than updated, so nothing
+//! accumulates over the iterations (for robot-sized `n`, rank-one updates of the small factor
+//! would save less than the pass over the rows costs).
 //!
 //! *Why a dual method.* Every iterate is dual feasible (the multipliers of `S` have the right
 //! signs) and primal feasibility is the stopping test. So (a) any working set is a valid start
@@ -122,10 +122,11 @@
 //! usual. With an unchanged active set a solve is one evaluation plus the exact one.
 //!
 //! *Safeguards.* Degenerate (zero-length) steps could in principle cycle; the evaluations of
-//! both stages together are capped ([`QpSettings::max_active_set_iterations`], default 64; the
-//! seeded tests need at most 29 with 12 rows). Whatever the fast path cannot certify — the cap,
-//! a factorization that theory says cannot fail, a separation margin too small, a failed final
-//! KKT verification — goes to Clarabel, whose answer is then polished as above.
+//! both stages together are capped ([`QpSettings::max_active_set_iterations`]; the default
+//! leaves ample room over the working-set changes a solve needs, which a warm start keeps few).
+//! Whatever the fast path cannot certify — the cap, a factorization that theory says cannot
+//! fail, a separation margin too small, a failed final KKT verification — goes to Clarabel,
+//! whose answer is then polished as above.
 //!
 //! ## Local map ([`LocalMap`])
 //!
@@ -135,10 +136,11 @@
 //! the multiplier (`u_Fr = u_p + W⁻¹B_Frᵀλ`, the same numbers as `A_Fr r` to rounding) and
 //! [`QpAllocator::local_map`] forms the map on first request from that solve's data, so a
 //! controller that needs only the solution and its active set ([`QpAllocator::active_rows`])
-//! does not pay for h map rows (the 12 × 3 interior solve: 5 100 → 3 200 instructions). The
-//! slack problem's regularized Gram matrix can be ill-conditioned, so there the efforts are
+//! does not pay for the h map rows (one solve with the factor per row, where the efforts need
+//! only the one for `λ`). The slack problem's regularized Gram matrix can be ill-conditioned, so there the efforts are
 //! evaluated through the map's own rows, formed at the solve.
 
+#![warn(missing_docs)]
 // Numeric kernels index several arrays with one loop variable; `!(a < b)` is used on purpose
 // so that NaN fails every check.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]

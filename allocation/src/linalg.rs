@@ -1,5 +1,5 @@
 //! Small dense kernels that work in caller-provided storage, so the control loop never
-//! allocates. Matrices here are robot-sized (n ≤ 6, h ≤ 12).
+//! allocates. Matrices here are robot-sized (`n ≤ MAX_N` forces).
 
 use crate::rank::RANK_TOL;
 use crate::small::{columns, free_gram, map_row, with_small_n, Chol, Gram};
