@@ -1,100 +1,149 @@
 //! The inner loop is real-time code: once a run has started, a control step allocates nothing.
-//! Checked by counting this thread's heap allocations: a run of 2N steps must allocate exactly
-//! as much as a run of N steps (setup and teardown are the same, so any per-step allocation
-//! shows up as a difference).
+//! Checked by counting this thread's heap allocations between two steps of ONE run
+//! ([`StepAllocations`]): from a step just after the start to the run's last step, step by
+//! step, with the metrics recorder attached. The window starts early and ends late, so a buffer
+//! that grows step by step (a `Vec` pushed to every step) must reallocate inside it, however
+//! its capacity grows.
+
+#[path = "../allocation/tests/support/counting_alloc.rs"]
+mod counting_alloc;
 
 use crate::common::scenario;
-use afc::scenario::{AllocationMode, Overrides, SolverChoice};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use afc::record::{RecordError, Recorder, RunInfo, StepView};
+use afc::scenario::{AllocationMode, Overrides, Scenario, SolverChoice};
+use afc_allocation::RowState;
+pub(crate) use counting_alloc::allocations;
 
-struct Counting;
+/// Steps left out at the start of a run before counting begins (the first steps may meet
+/// storage that is sized on first use).
+pub(crate) const WARM_UP: u64 = 10;
 
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+/// Reads this thread's allocation count at every step from step `from` on and keeps what the
+/// steps after it did: a delta covers one whole control step (the rest of the previous step —
+/// its later recorders, its events, adaptation, integration — and the new step up to this
+/// recorder). Counting allocates nothing.
+pub(crate) struct StepAllocations {
+    from: u64,
+    last: Option<u64>,
+    /// steps counted (those after `from`)
+    pub steps: u64,
+    /// allocations made over the counted steps
+    pub made: u64,
+    /// of them, allocations of steps that ran no Clarabel solve
+    pub outside_clarabel: u64,
+    /// the first counted step that allocated: its time and its allocations
+    pub first: Option<(f64, u64)>,
+    /// Clarabel solves of the counted steps
+    pub clarabel_solves: u64,
+    /// counted steps at which some compensator's allocation had a row at a bound
+    pub bounded_steps: u64,
 }
 
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
+impl StepAllocations {
+    pub(crate) fn from_step(from: u64) -> Self {
+        Self {
+            from,
+            last: None,
+            steps: 0,
+            made: 0,
+            outside_clarabel: 0,
+            first: None,
+            clarabel_solves: 0,
+            bounded_steps: 0,
+        }
     }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
+
+    /// Where the first allocation was, for a failure message.
+    pub(crate) fn describe(&self) -> String {
+        match self.first {
+            Some((t, k)) => format!("{} allocations in {} steps, the first {k} at t = {t} s", self.made, self.steps),
+            None => format!("no allocation in {} steps", self.steps),
+        }
     }
 }
 
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-pub(crate) fn allocations() -> u64 {
-    ALLOCATIONS.with(|c| c.get())
+impl Recorder for StepAllocations {
+    fn begin(&mut self, _: &RunInfo) -> Result<(), RecordError> {
+        Ok(())
+    }
+    fn step(&mut self, v: &StepView<'_>) -> Result<(), RecordError> {
+        let now = allocations();
+        if v.step < self.from {
+            return Ok(());
+        }
+        if let Some(last) = self.last {
+            let made = now - last;
+            self.steps += 1;
+            self.made += made;
+            self.clarabel_solves += v.stats.clarabel_solves as u64;
+            if made > 0 {
+                self.first.get_or_insert((v.t, made));
+                if v.stats.clarabel_solves == 0 {
+                    self.outside_clarabel += made;
+                }
+            }
+            if v.patterns.iter().any(|p| p.rows.iter().any(|r| *r != RowState::Free)) {
+                self.bounded_steps += 1;
+            }
+        }
+        self.last = Some(now);
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), RecordError> {
+        Ok(())
+    }
 }
 
-/// Allocations made inside `Simulation::run` (metrics recorder attached) for a run of
-/// `duration` seconds, the number of Clarabel solves in it, and the steps at which an
-/// allocation had a row at a bound.
-fn run_allocations(name: &str, duration: &str, ov: Overrides) -> (i64, i64, i64) {
-    // both failure events inside the window, so failure and recovery steps are counted too
-    let sc = scenario(
+/// Runs `sc` to its end with the metrics recorder, a [`StepAllocations`] from step
+/// [`WARM_UP`] on and `others`, and returns the count (checked to cover all but the warm-up).
+pub(crate) fn count_run(sc: &Scenario, ov: Overrides, others: &mut [&mut dyn Recorder]) -> StepAllocations {
+    let mut built = sc.build(ov).unwrap_or_else(|e| panic!("{e}"));
+    let mut count = StepAllocations::from_step(WARM_UP);
+    let mut recorders: Vec<&mut dyn Recorder> = Vec::with_capacity(2 + others.len());
+    recorders.push(&mut built.metrics);
+    recorders.push(&mut count);
+    for r in others.iter_mut() {
+        recorders.push(&mut **r);
+    }
+    let outcome = built
+        .simulation
+        .run(&built.info, &mut recorders)
+        .unwrap_or_else(|e| panic!("{}: {e}", sc.name));
+    assert_eq!(
+        count.steps,
+        outcome.steps - WARM_UP - 1,
+        "{}: the count must cover the run",
+        sc.name
+    );
+    count
+}
+
+/// A run to 54 s with the failure of the first actuator ending at 51 s and that of the second
+/// starting at 51.5 s, so that the counted steps hold the failure at 50 s, the recovery and the
+/// second failure.
+fn through_both_failures(name: &str) -> Scenario {
+    scenario(
         name,
         &[
-            ("duration = 200.0", duration),
+            ("duration = 200.0", "duration = 54.0"),
             ("end = 100.0", "end = 51.0"),
             ("start = 150.0", "start = 51.5"),
         ],
-    );
-    let mut built = sc.build(ov).unwrap();
-    let mut bounded = BoundedSteps(0);
-    let before = allocations();
-    built.simulation.run(&built.info, &mut [&mut built.metrics, &mut bounded]).unwrap();
-    let made = allocations() - before;
-    (made as i64, built.metrics.summary(Vec::new()).clarabel_solves as i64, bounded.0)
+    )
 }
 
-/// Counts the steps at which some compensator's allocation has a row at a bound.
-struct BoundedSteps(i64);
-
-impl afc::record::Recorder for BoundedSteps {
-    fn begin(&mut self, _: &afc::record::RunInfo) -> Result<(), afc::record::RecordError> {
-        Ok(())
+fn mode(allocation: AllocationMode, solver: Option<SolverChoice>) -> Overrides {
+    Overrides {
+        allocation: Some(allocation),
+        solver,
     }
-    fn step(&mut self, v: &afc::record::StepView<'_>) -> Result<(), afc::record::RecordError> {
-        if v.patterns
-            .iter()
-            .any(|p| p.rows.iter().any(|r| *r != afc_allocation::RowState::Free))
-        {
-            self.0 += 1;
-        }
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), afc::record::RecordError> {
-        Ok(())
-    }
-}
-
-/// (extra allocations, extra Clarabel solves, extra steps with a row at a bound) of 2000 more steps.
-fn per_step_allocations(name: &str, ov: Overrides) -> (i64, i64, i64) {
-    let short = run_allocations(name, "duration = 52.0", ov);
-    let long = run_allocations(name, "duration = 54.0", ov);
-    (long.0 - short.0, long.1 - short.1, long.2 - short.2)
 }
 
 #[test]
 fn fixed_allocation_steps_do_not_allocate() {
     for name in ["ch6_lock_in_place_limited", "ch4_lock_in_place", "ch7_constant_failure"] {
-        let (d, _, _) = per_step_allocations(
-            name,
-            Overrides {
-                allocation: Some(AllocationMode::Fixed),
-                solver: None,
-            },
-        );
-        assert_eq!(d, 0, "{name}: 2000 extra fixed-allocation steps made {d} allocations");
+        let c = count_run(&through_both_failures(name), mode(AllocationMode::Fixed, None), &mut []);
+        assert_eq!(c.made, 0, "{name}, fixed: {}", c.describe());
     }
 }
 
@@ -102,21 +151,15 @@ fn fixed_allocation_steps_do_not_allocate() {
 fn qp_closed_form_steps_do_not_allocate() {
     // no limits: every solve takes the closed-form path
     for name in ["ch6_lock_in_place", "ch4_lock_in_place", "ch7_constant_failure"] {
-        let (d, solves, _) = per_step_allocations(
-            name,
-            Overrides {
-                allocation: Some(AllocationMode::Qp),
-                solver: None,
-            },
-        );
-        assert_eq!(solves, 0);
-        assert_eq!(d, 0, "{name}: 2000 extra QP steps made {d} allocations");
+        let c = count_run(&through_both_failures(name), mode(AllocationMode::Qp, None), &mut []);
+        assert_eq!(c.clarabel_solves, 0);
+        assert_eq!(c.made, 0, "{name}, QP: {}", c.describe());
     }
 }
 
 /// Clarabel 0.11 itself makes a small, fixed number of heap allocations inside every
 /// `solve()` (its timers); measured here on a standalone allocator, both stages.
-fn clarabel_allocations_per_solve() -> i64 {
+fn clarabel_allocations_per_solve() -> u64 {
     use afc_allocation::{Bounds, QpAllocator, QpSettings};
     use nalgebra::{DMatrix, DVector};
     let bounds = Bounds {
@@ -144,7 +187,7 @@ fn clarabel_allocations_per_solve() -> i64 {
         for _ in 0..10 {
             qp.solve().unwrap();
         }
-        worst = worst.max((allocations() - before) as i64 / 10);
+        worst = worst.max((allocations() - before) / 10);
     }
     worst
 }
@@ -155,64 +198,61 @@ fn qp_steps_with_active_limits_allocate_only_inside_clarabel() {
     assert!(per_solve <= 4, "Clarabel now allocates {per_solve} times per solve");
     // ch6 limited: around the τ1 failure at 50 s the compensators press τ2 against its limit,
     // so Clarabel runs (two persistent solvers per pattern, data updated in place)
-    let qp = |solver| Overrides {
-        allocation: Some(AllocationMode::Qp),
-        solver: Some(solver),
-    };
-    // the reference solver: every solve through Clarabel, which allocates inside its solve()
-    let (d, solves, _) = per_step_allocations("ch6_lock_in_place_limited", qp(SolverChoice::Clarabel));
-    assert!(solves > 100, "the window must exercise Clarabel ({solves} solves)");
+    let sc = through_both_failures("ch6_lock_in_place_limited");
+    // the reference solver: every solve through Clarabel, which allocates inside its solve();
+    // a step that runs no Clarabel solve allocates nothing
+    let c = count_run(&sc, mode(AllocationMode::Qp, Some(SolverChoice::Clarabel)), &mut []);
     assert!(
-        d <= per_solve * solves,
-        "{d} allocations in 2000 steps with {solves} Clarabel solves ({per_solve} each)"
+        c.clarabel_solves > 100,
+        "the run must exercise Clarabel ({} solves)",
+        c.clarabel_solves
+    );
+    assert!(
+        c.made <= per_solve * c.clarabel_solves && c.outside_clarabel == 0,
+        "clarabel: {} ({} Clarabel solves, {per_solve} allocations each; {} allocations in steps without one)",
+        c.describe(),
+        c.clarabel_solves,
+        c.outside_clarabel
     );
     // auto: the closed form and the warm-started active set answer, with bounds active on many
-    // steps of the window, and nothing allocates
-    let (d, solves, at_limit) = per_step_allocations("ch6_lock_in_place_limited", qp(SolverChoice::Auto));
+    // steps, and nothing allocates
+    let c = count_run(&sc, mode(AllocationMode::Qp, Some(SolverChoice::Auto)), &mut []);
     assert!(
-        at_limit > 100,
-        "the window must press actuators against their limits ({at_limit} steps)"
+        c.bounded_steps > 100,
+        "the run must press actuators against their limits ({} steps)",
+        c.bounded_steps
     );
     assert_eq!(
-        d, 0,
-        "auto: {d} allocations in 2000 steps ({solves} Clarabel solves, {at_limit} steps at a limit)"
+        c.made,
+        0,
+        "auto: {} ({} Clarabel solves, {} steps at a limit)",
+        c.describe(),
+        c.clarabel_solves,
+        c.bounded_steps
     );
 }
 
 /// The helicopter's banks: 299 patterns of up to three failed joints (`ch8_full_bank_limited`,
 /// the unrolled kernels for |F| = 1, 2, 3) and 42 of up to three failed legs, six joints
-/// (`ch8_leg_units`, the run-time-size kernels), with the failure at 0.1 s: (extra allocations,
-/// extra steps with a row at a bound) of 100 more steps after it.
-fn ch8_per_step_allocations(name: &str, mode: AllocationMode) -> (i64, i64) {
-    let run = |duration: &str| {
-        let mut edits = vec![("start = 50.0", "start = 0.1"); 3];
-        edits.push(("time = 50.0", "time = 0.1"));
-        edits.push(("duration = 200.0", duration));
-        let mut built = scenario(name, &edits)
-            .build(Overrides {
-                allocation: Some(mode),
-                solver: None,
-            })
-            .unwrap();
-        let mut bounded = BoundedSteps(0);
-        let before = allocations();
-        built.simulation.run(&built.info, &mut [&mut built.metrics, &mut bounded]).unwrap();
-        (allocations() as i64 - before as i64, bounded.0)
-    };
-    let (short, long) = (run("duration = 0.2"), run("duration = 0.3"));
-    (long.0 - short.0, long.1 - short.1)
+/// (`ch8_leg_units`, the run-time-size kernels), with the failure at 0.1 s, run to 0.3 s.
+fn ch8_count(name: &str, allocation: AllocationMode) -> StepAllocations {
+    let mut edits = vec![("start = 50.0", "start = 0.1"); 3];
+    edits.push(("time = 50.0", "time = 0.1"));
+    edits.push(("duration = 200.0", "duration = 0.3"));
+    count_run(&scenario(name, &edits), mode(allocation, None), &mut [])
 }
 
 #[test]
 fn ch8_bank_steps_do_not_allocate() {
     for name in ["ch8_full_bank_limited", "ch8_leg_units"] {
-        for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
-            let (d, at_limit) = ch8_per_step_allocations(name, mode);
-            assert_eq!(d, 0, "{name}, {mode:?}: 100 extra steps made {d} allocations");
-            if name == "ch8_full_bank_limited" && mode == AllocationMode::Qp {
+        for allocation in [AllocationMode::Fixed, AllocationMode::Qp] {
+            let c = ch8_count(name, allocation);
+            assert_eq!(c.made, 0, "{name}, {allocation:?}: {}", c.describe());
+            if name == "ch8_full_bank_limited" && allocation == AllocationMode::Qp {
                 assert!(
-                    at_limit > 50,
-                    "the window must press joints against their limits ({at_limit} steps)"
+                    c.bounded_steps > 50,
+                    "the run must press joints against their limits ({} steps)",
+                    c.bounded_steps
                 );
             }
         }
@@ -220,7 +260,8 @@ fn ch8_bank_steps_do_not_allocate() {
 }
 
 /// Counts the steps from `from` (s) at which the bank's total command moved by the whole rate
-/// step on some actuator (the bank's rate limit on the total acted).
+/// step on some actuator (the bank's rate limit on the total acted). Keeps the last command in
+/// one buffer, so that it allocates only on its first step.
 struct RateBound {
     prev: Vec<f64>,
     step: f64,
@@ -228,11 +269,11 @@ struct RateBound {
     count: i64,
 }
 
-impl afc::record::Recorder for RateBound {
-    fn begin(&mut self, _: &afc::record::RunInfo) -> Result<(), afc::record::RecordError> {
+impl Recorder for RateBound {
+    fn begin(&mut self, _: &RunInfo) -> Result<(), RecordError> {
         Ok(())
     }
-    fn step(&mut self, v: &afc::record::StepView<'_>) -> Result<(), afc::record::RecordError> {
+    fn step(&mut self, v: &StepView<'_>) -> Result<(), RecordError> {
         if v.t >= self.from
             && v.command
                 .iter()
@@ -241,28 +282,21 @@ impl afc::record::Recorder for RateBound {
         {
             self.count += 1;
         }
-        self.prev = v.command.to_vec();
+        self.prev.clear();
+        self.prev.extend_from_slice(v.command);
         Ok(())
     }
-    fn finish(&mut self) -> Result<(), afc::record::RecordError> {
+    fn finish(&mut self) -> Result<(), RecordError> {
         Ok(())
     }
 }
 
 /// The bank's rate limit on the total (the compensators' changes scaled back together)
-/// allocates nothing: the 2000 QP steps of ch6 rate-limited over [51.6, 53.6) s, after its τ2 lock
-/// (at 51.5 s here), on some of which the total moves by the whole rate step.
+/// allocates nothing: the QP steps of ch6 rate-limited to 53.6 s, through its τ1 lock (50 s) and
+/// τ2 lock (51.5 s here), on some of which, after 51.6 s, the total moves by the whole rate step.
 #[test]
 fn rate_limited_qp_steps_do_not_allocate() {
     let name = "ch6_lock_in_place_rate_limited";
-    let ov = Overrides {
-        allocation: Some(AllocationMode::Qp),
-        solver: Some(SolverChoice::Auto),
-    };
-    let short = run_allocations(name, "duration = 51.6", ov);
-    let long = run_allocations(name, "duration = 53.6", ov);
-    let (d, solves) = (long.0 - short.0, long.1 - short.1);
-    assert_eq!(d, 0, "{name}: 2000 extra QP steps made {d} allocations ({solves} Clarabel solves)");
     let sc = scenario(
         name,
         &[
@@ -271,13 +305,13 @@ fn rate_limited_qp_steps_do_not_allocate() {
             ("start = 150.0", "start = 51.5"),
         ],
     );
-    let mut built = sc.build(ov).unwrap();
     let mut rate = RateBound {
         prev: Vec::new(),
         step: 500.0 * 1e-3,
         from: 51.6,
         count: 0,
     };
-    built.simulation.run(&built.info, &mut [&mut rate]).unwrap();
-    assert!(rate.count > 0, "{name}: the rate never bound in the window");
+    let c = count_run(&sc, mode(AllocationMode::Qp, Some(SolverChoice::Auto)), &mut [&mut rate]);
+    assert_eq!(c.made, 0, "{name}: {} ({} Clarabel solves)", c.describe(), c.clarabel_solves);
+    assert!(rate.count > 0, "{name}: the rate never bound after 51.6 s");
 }

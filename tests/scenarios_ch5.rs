@@ -2,7 +2,7 @@
 //! the tuned two-failure run, the limit-aware variants and the full bank of 42 patterns; and
 //! no heap allocation per control step with 42 compensators.
 
-use crate::common::{assert_converges, assert_qp_loses_nothing_and_tracks_no_worse, run, run_summary, scenario};
+use crate::common::{assert_converges, assert_qp_loses_nothing_and_tracks_no_worse, overrides, run, run_summary, scenario};
 use afc::scenario::{AllocationMode, Overrides, Scenario};
 
 #[test]
@@ -90,25 +90,13 @@ fn ch5_full_bank_has_42_admissible_patterns_and_the_qp_reduces_to_pinv() {
     assert!(fixed.estimates_inside_boxes && qp.estimates_inside_boxes);
 }
 
-/// Allocations made inside `Simulation::run` for a run of `duration` (metrics attached).
-fn run_allocations(sc: &Scenario, mode: AllocationMode) -> i64 {
-    let mut built = sc
-        .build(Overrides {
-            allocation: Some(mode),
-            solver: None,
-        })
-        .unwrap();
-    let before = crate::realtime::allocations();
-    built.simulation.run(&built.info, &mut [&mut built.metrics]).unwrap();
-    (crate::realtime::allocations() - before) as i64
-}
-
 #[test]
 fn ch5_steps_do_not_allocate_with_42_compensators() {
-    // the window 10–12 s holds the failure of u1, u3, u5 at 10 s; 2000 more steps, no more allocations
+    // one run to 12.5 s, counted step by step after the warm-up: it holds the failure of u1,
+    // u3, u5 at 10 s and 2500 steps after it
+    let sc = short_full_bank("ch5_full_bank", "duration = 12.5");
     for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
-        let short = run_allocations(&short_full_bank("ch5_full_bank", "duration = 10.5"), mode);
-        let long = run_allocations(&short_full_bank("ch5_full_bank", "duration = 12.5"), mode);
-        assert_eq!(long - short, 0, "{mode:?}: 2000 extra steps made {} allocations", long - short);
+        let c = crate::realtime::count_run(&sc, overrides(mode), &mut []);
+        assert_eq!(c.made, 0, "{mode:?}: {}", c.describe());
     }
 }
