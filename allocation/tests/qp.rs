@@ -1,5 +1,6 @@
 //! QP allocator: KKT optimality on seeded random problems, agreement with Clarabel's own
-//! (unpolished) solution, closed-form path = forced Clarabel, local map consistency.
+//! (unpolished) solution, closed-form path = forced Clarabel, local map consistency, and the
+//! interior map = the fixed `pinv` map = `W⁻¹Bᵀ(BW⁻¹Bᵀ)⁻¹` formed independently.
 
 use afc_allocation::{kkt_residuals, Bounds, FixedAllocator, FixedRule, LocalMap, QpAllocator, QpSettings, SolvePath};
 use nalgebra::{DMatrix, DVector};
@@ -157,10 +158,21 @@ fn kkt_holds_on_random_problems_and_agrees_with_clarabel() {
     );
 }
 
+/// `W⁻¹Bᵀ(BW⁻¹Bᵀ)⁻¹` formed directly with nalgebra's own products and inverse, independent of
+/// the crate's kernels.
+fn pinv_by_nalgebra(b: &DMatrix<f64>, w: &DVector<f64>) -> DMatrix<f64> {
+    let w_inv = DMatrix::from_diagonal(&w.map(|x| 1.0 / x));
+    let gram = b * &w_inv * b.transpose();
+    let gram_inv = gram.try_inverse().expect("random B has full row rank");
+    &w_inv * b.transpose() * gram_inv
+}
+
 #[test]
 fn no_active_bound_reduces_to_fixed_pinv() {
     let mut rng = Rng(7);
-    for _ in 0..200 {
+    let cases = 200;
+    let mut checked = 0;
+    for case in 0..cases {
         let p = draw(&mut rng, Kind::Loose);
         let mut qp = allocator(&p, false);
         qp.preferred.fill(0.0);
@@ -168,11 +180,21 @@ fn no_active_bound_reduces_to_fixed_pinv() {
         if sol.path != SolvePath::ClosedForm {
             continue;
         }
+        checked += 1;
         let (n, h) = p.b.shape();
         let mut fixed = FixedAllocator::new(FixedRule::Pinv(p.w.clone()), n, h).unwrap();
         let mut map = LocalMap::zeros(h, n);
         fixed.map_into(&p.b, &mut map).unwrap();
-        assert_eq!(map.map, qp.local_map().map, "maps must be the same numbers");
+        // the QP's interior map and the fixed pinv rule share one kernel: the same numbers
+        assert_eq!(map.map, qp.local_map().map, "case {case}: maps must be the same numbers");
         assert!(qp.local_map().offset.amax() == 0.0);
+        // and that kernel is the weighted pseudo-inverse
+        let expected = pinv_by_nalgebra(&p.b, &p.w);
+        let err = (&map.map - &expected).amax();
+        assert!(
+            err <= 1e-12 * expected.amax(),
+            "case {case} ({n} × {h}): the map differs from W⁻¹Bᵀ(BW⁻¹Bᵀ)⁻¹ by {err:e}"
+        );
     }
+    assert!(checked >= cases * 3 / 4, "only {checked} of {cases} cases took the closed form");
 }
