@@ -40,6 +40,7 @@ pub(crate) struct StepAllocations {
 }
 
 impl StepAllocations {
+    /// A count that starts at step `from` (the steps up to it are warm-up).
     pub(crate) fn from_step(from: u64) -> Self {
         Self {
             from,
