@@ -324,7 +324,7 @@ pub struct StepStats {
     /// times a compensator had to pin rows its per-row estimates pushed out of the room
     pub pinned: u32,
     /// the first few fallbacks of the step: pattern, Clarabel status, iterations
-    pub fallback_log: crate::events::FallbackLog,
+    pub fallback_log: super::fallback::FallbackLog,
 }
 
 /// Errors of the bank: a configuration that does not fit, or an allocation that failed.

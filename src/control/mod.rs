@@ -14,6 +14,7 @@
 
 pub mod backstepping;
 pub mod bank;
+pub mod fallback;
 pub mod patterns;
 pub mod slotine_li;
 
@@ -22,6 +23,7 @@ use nalgebra::{DMatrix, DVector};
 
 pub use backstepping::Backstepping;
 pub use bank::{AllocationSetup, Bank, BankConfig, BankError, EstimateBoxes, PatternView, StepStats};
+pub use fallback::{FallbackLog, FallbackRecord, FALLBACK_LOG_LEN};
 
 /// Fixed allocation (the thesis's design matrices) or a QP per compensator and step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize, clap::ValueEnum)]

@@ -1038,8 +1038,8 @@ mod tests {
 
     #[test]
     fn events_are_foxglove_log_messages() {
+        use crate::control::FallbackRecord;
         use crate::divergence::{Divergence, Quantity};
-        use crate::events::FallbackRecord;
         let dir = TestDir::new();
         let path = dir.join("run.mcap");
         let info = info();
