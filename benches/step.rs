@@ -165,8 +165,9 @@ fn step_fixture(name: &str, case: &Case, ov: Overrides) -> StepFixture {
     let mut sim = built.simulation;
     let t = outcome.steps as f64 * sim.timing.sample_period;
     let x = outcome.final_state;
-    let (n, m, p, _) = sim.bank.dims();
-    let mut sig = FamilySignals::zeros(n, m, p);
+    let dims = sim.bank.dims();
+    let (n, m) = (dims.outputs, dims.actuators);
+    let mut sig = FamilySignals::zeros(n, m, dims.params);
     match &mut sim.family {
         Family::Backstepping(bs) => bs.signals(
             sim.plant.as_backstepping().expect("backstepping plant"),

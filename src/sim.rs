@@ -212,7 +212,7 @@ impl Simulation {
         let started = Instant::now();
         let n = self.plant.n_outputs();
         let m = self.plant.n_actuators();
-        let (_, _, p, _) = self.bank.dims();
+        let p = self.bank.dims().params;
         let sd = self.plant.state_dim();
         let z = |k| DVector::zeros(k);
         let mut w = Workspace {

@@ -12,7 +12,7 @@ use nalgebra::{DMatrix, DVector};
 fn signals(sim: &mut Simulation, x: &DVector<f64>, t: f64) -> FamilySignals {
     let n = sim.plant.n_outputs();
     let m = sim.plant.n_actuators();
-    let p = sim.bank.dims().2;
+    let p = sim.bank.dims().params;
     let mut sig = FamilySignals::zeros(n, m, p);
     match &mut sim.family {
         Family::Backstepping(b) => b.signals(sim.plant.as_backstepping().unwrap(), x, &sim.reference, t, &mut sig),
@@ -48,7 +48,7 @@ fn nominal_estimates_deliver_the_desired_force() {
             let x = sim.x0.clone() + DVector::from_fn(sim.x0.len(), |i, _| 0.05 * (i as f64 + 1.0).sin());
             for (i, pat) in patterns.iter().enumerate() {
                 // failure values of the basis (constant, and for ch4 a sine term)
-                let nb = sim.bank.dims().3;
+                let nb = sim.bank.dims().basis_len;
                 let rho_star: Vec<Vec<f64>> = (0..m)
                     .map(|j| (0..nb).map(|b| 7.0 + 3.0 * j as f64 - 2.0 * b as f64).collect())
                     .collect();
@@ -77,7 +77,8 @@ fn estimates_finite_sees_a_nan() {
     let mut built = build(&sc, AllocationMode::Fixed);
     let bank = &mut built.simulation.bank;
     assert!(bank.estimates_finite());
-    let (_, m, p, nb) = bank.dims();
+    let dims = bank.dims();
+    let (m, p, nb) = (dims.actuators, dims.params, dims.basis_len);
     let rho_star = vec![vec![1.0; nb]; m];
     let mut theta_star = vec![100.0; p];
     bank.set_nominal_estimates(298, &theta_star, &rho_star);
@@ -184,7 +185,7 @@ fn lyapunov_check(name: &str, edits: &[(&str, &str)], truth: &str, rho_star_fail
         Family::SlotineLi(s) => (s.kd.clone(), 0.0, 0.0),
         Family::Backstepping(b) => (DVector::zeros(n), b.c1, b.c2),
     };
-    let nb = sim.bank.dims().3;
+    let nb = sim.bank.dims().basis_len;
     let lyap = |sim: &Simulation, x: &DVector<f64>, sig: &FamilySignals| -> f64 {
         let mut v = if is_sl {
             let l = sim.plant.as_lagrangian().unwrap();

@@ -22,7 +22,7 @@ use crate::plants::Plant;
 use nalgebra::{DMatrix, DVector};
 
 pub use backstepping::Backstepping;
-pub use bank::{AllocationSetup, Bank, BankConfig, BankError, EstimateBoxes, PatternView, StepStats};
+pub use bank::{AllocationSetup, Bank, BankConfig, BankDims, BankError, EstimateBoxes, PatternView, StepStats};
 pub use fallback::{FallbackLog, FallbackRecord, FALLBACK_LOG_LEN};
 
 /// Fixed allocation (the thesis's design matrices) or a QP per compensator and step.

@@ -106,6 +106,19 @@ use nalgebra::{DMatrix, DVector};
 use qp::QpBank;
 use std::time::Instant;
 
+/// The sizes of a bank.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BankDims {
+    /// n: generalized forces (the outputs tracked; the length of `e_a`, `w₀`)
+    pub outputs: usize,
+    /// m: actuators (the columns of B)
+    pub actuators: usize,
+    /// p: unknown parameters (the length of θ; 0 for backstepping)
+    pub params: usize,
+    /// the length of each actuator's failure basis (ρ_k has this many entries)
+    pub basis_len: usize,
+}
+
 /// One pattern's estimates and allocation state at a step. Row r refers to actuator
 /// `healthy[r]` of the pattern.
 #[derive(Debug, Clone, Copy)]
@@ -222,9 +235,14 @@ impl Bank {
     pub fn is_empty(&self) -> bool {
         self.comps.is_empty()
     }
-    /// The bank's sizes (n, m, p, basis length).
-    pub fn dims(&self) -> (usize, usize, usize, usize) {
-        (self.n, self.m, self.p, self.nb)
+    /// The bank's sizes.
+    pub fn dims(&self) -> BankDims {
+        BankDims {
+            outputs: self.n,
+            actuators: self.m,
+            params: self.p,
+            basis_len: self.nb,
+        }
     }
     /// Fixed or QP allocation.
     pub fn mode(&self) -> AllocationMode {
