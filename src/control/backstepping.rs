@@ -13,9 +13,12 @@ use super::{FamilySignals, Reference};
 use crate::plants::BacksteppingModel;
 use nalgebra::{DMatrix, DVector};
 
+/// The backstepping family: its gains and the scratch of [`Backstepping::signals`].
 #[derive(Debug, Clone)]
 pub struct Backstepping {
+    /// c₁, the gain of the first step (`β = f⁻¹(−c₁z₁ + ẏ_m)`)
     pub c1: f64,
+    /// c₂, the gain of the second step (`−c₂z₂` in ω_d)
     pub c2: f64,
     x1: DVector<f64>,
     x2: DVector<f64>,
@@ -33,6 +36,7 @@ pub struct Backstepping {
 }
 
 impl Backstepping {
+    /// The family for n outputs with gains c₁, c₂.
     pub fn new(n: usize, c1: f64, c2: f64) -> Self {
         let v = || DVector::zeros(n);
         let m = || DMatrix::zeros(n, n);

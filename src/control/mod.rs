@@ -29,12 +29,15 @@ pub use fallback::{FallbackLog, FallbackRecord, FALLBACK_LOG_LEN};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum AllocationMode {
+    /// one fixed rule per pattern (`select`, `share` or `pinv`)
     #[default]
     Fixed,
+    /// a QP per compensator and step, in the room the limits leave
     Qp,
 }
 
 impl AllocationMode {
+    /// The mode as scenario files and the command line write it (`fixed`, `qp`).
     pub fn name(self) -> &'static str {
         match self {
             AllocationMode::Fixed => "fixed",
@@ -54,13 +57,18 @@ pub use slotine_li::SlotineLi;
 /// A smooth reference per output: `y_d,k(t) = offset_k + amplitude_k sin(ω_k t + φ_k)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
+    /// offset_k, per output
     pub offset: Vec<f64>,
+    /// amplitude_k, per output
     pub amplitude: Vec<f64>,
+    /// ω_k (rad/s), per output
     pub omega: Vec<f64>,
+    /// φ_k (rad), per output
     pub phase: Vec<f64>,
 }
 
 impl Reference {
+    /// The constant reference `y_d = values`.
     pub fn constant(values: Vec<f64>) -> Self {
         let n = values.len();
         Self {
@@ -70,9 +78,11 @@ impl Reference {
             phase: vec![0.0; n],
         }
     }
+    /// The number of outputs.
     pub fn len(&self) -> usize {
         self.offset.len()
     }
+    /// Whether the reference has no output.
     pub fn is_empty(&self) -> bool {
         self.offset.is_empty()
     }
@@ -106,6 +116,8 @@ pub struct FamilySignals {
 }
 
 impl FamilySignals {
+    /// Zero signals for n outputs, m actuators and p unknown parameters (the storage a loop
+    /// reuses every step).
     pub fn zeros(n: usize, m: usize, p: usize) -> Self {
         Self {
             e_a: DVector::zeros(n),
@@ -121,7 +133,9 @@ impl FamilySignals {
 /// The configured controller family.
 #[derive(Debug, Clone)]
 pub enum Family {
+    /// backstepping with known parameters (ch. 4–5)
     Backstepping(Backstepping),
+    /// Slotine–Li with unknown parameters (ch. 6–8)
     SlotineLi(SlotineLi),
 }
 
@@ -143,6 +157,7 @@ impl Family {
         }
     }
 
+    /// The family as scenario files write it (`backstepping`, `slotine_li`).
     pub fn name(&self) -> &'static str {
         match self {
             Family::Backstepping(_) => "backstepping",

@@ -15,10 +15,13 @@ pub enum PatternSpec {
     UpTo(usize),
 }
 
+/// One failure pattern of the bank: the units the controller believes failed, and the
+/// failed and healthy actuators they give.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pattern {
     /// "none", "u1", "u1+u3", … (1-based actuator numbers; units of several actuators list them all)
     pub name: String,
+    /// the failed units (0-based), sorted and distinct
     pub failed_units: Vec<usize>,
     /// failed actuators, ascending
     pub failed: Vec<usize>,

@@ -13,9 +13,12 @@ use super::{FamilySignals, Reference};
 use crate::plants::LagrangianModel;
 use nalgebra::DVector;
 
+/// The Slotine–Li family: its gains and the scratch of [`SlotineLi::signals`].
 #[derive(Debug, Clone)]
 pub struct SlotineLi {
+    /// the diagonal of Λ (n)
     pub lambda: DVector<f64>,
+    /// the diagonal of K_d (n)
     pub kd: DVector<f64>,
     q: DVector<f64>,
     qd: DVector<f64>,
@@ -28,6 +31,7 @@ pub struct SlotineLi {
 }
 
 impl SlotineLi {
+    /// The family with the diagonals of Λ and K_d (n each).
     pub fn new(lambda: DVector<f64>, kd: DVector<f64>) -> Self {
         let n = lambda.len();
         let z = || DVector::zeros(n);
