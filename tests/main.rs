@@ -5,6 +5,7 @@ mod common;
 mod bank;
 mod campaign;
 mod cli;
+mod docs;
 mod fuzz;
 mod hardening;
 mod malformed;
