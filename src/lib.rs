@@ -9,6 +9,7 @@
 // Numeric kernels index several arrays with one loop variable; `!(a < b)` is used on purpose
 // so that NaN fails every check.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+#![warn(missing_docs)]
 
 pub mod campaign;
 pub mod control;
