@@ -79,8 +79,25 @@ impl Recorder for StopAfter<'_> {
 struct Tally {
     cases: u64,
     rejected: u64,
+    /// runs (one per allocation mode) that built and stepped
     built_and_ran: u64,
     build_rejected: u64,
+    /// cases that built and stepped in at least one mode
+    reached_simulator: u64,
+}
+
+impl Tally {
+    /// Asserts that some mutants were rejected and that at least the share `floor` of all
+    /// `mutants` reached the simulator, so that both halves of the property were exercised
+    /// on many mutants.
+    fn assert_reached_simulator(&self, mutants: u32, floor: f64) {
+        assert!(self.rejected > 0, "no mutant was rejected: {self:?}");
+        assert!(
+            self.reached_simulator as f64 >= floor * f64::from(mutants),
+            "{} of {mutants} mutants reached the simulator, fewer than the share {floor}: {self:?}",
+            self.reached_simulator,
+        );
+    }
 }
 
 /// Loads `text` the way the CLI does; a rejection must be a located error naming the file and
@@ -104,6 +121,7 @@ fn load_and_run(text: &str, tally: &mut Tally) -> Result<(), TestCaseError> {
 }
 
 fn run_a_few_steps(sc: &Scenario, tally: &mut Tally) -> Result<(), TestCaseError> {
+    let mut ran = false;
     for mode in [AllocationMode::Fixed, AllocationMode::Qp] {
         let ov = Overrides {
             allocation: Some(mode),
@@ -128,7 +146,9 @@ fn run_a_few_steps(sc: &Scenario, tally: &mut Tally) -> Result<(), TestCaseError
         // stopped by the plant or the bank
         let _ = built.simulation.run_until(&built.info, &mut [&mut built.metrics, &mut stop], &flag);
         tally.built_and_ran += 1;
+        ran = true;
     }
+    tally.reached_simulator += u64::from(ran);
     Ok(())
 }
 
@@ -239,6 +259,12 @@ fn valid_perturbed_scenarios_round_trip_through_serialize_and_parse() {
 // Byte-level mutations
 
 const BYTE_CASES: u32 = 4000;
+/// The share of the byte-level mutants that must reach the simulator: 138 of 4 000 (3.5 %)
+/// do with the fixed seed (a third are not UTF-8, and most of the rest are rejected by the
+/// loader). The floor is about half of that, so another seed or a small change of the
+/// mutations passes, while a loader that came to reject nearly every mutant, or mutants
+/// that stopped reaching the run, would fail.
+const BYTE_MUTANTS_RUN: f64 = 0.015;
 
 #[derive(Debug, Clone)]
 enum ByteOp {
@@ -318,13 +344,17 @@ fn byte_level_mutations_never_panic() {
         .unwrap();
     let (tally, not_utf8) = (tally.into_inner(), not_utf8.get());
     eprintln!("byte mutations: {BYTE_CASES} cases: {not_utf8} not UTF-8, {tally:?}");
-    assert!(tally.rejected > 0 && tally.built_and_ran > 0, "{tally:?}");
+    tally.assert_reached_simulator(BYTE_CASES, BYTE_MUTANTS_RUN);
 }
 
 // ---------------------------------------------------------------------------------------
 // Structural mutations
 
 const STRUCTURE_CASES: u32 = 4000;
+/// The share of the structural mutants that must reach the simulator: 210 of 4 000 (5.3 %)
+/// do with the fixed seed (most mutations break a key or a type the loader checks). The
+/// floor is about half of that, for the reason given at [`BYTE_MUTANTS_RUN`].
+const STRUCTURE_MUTANTS_RUN: f64 = 0.025;
 
 #[derive(Debug, Clone)]
 enum TreeOp {
@@ -526,5 +556,5 @@ fn structural_mutations_never_panic() {
         .unwrap();
     let (tally, unserializable) = (tally.into_inner(), unserializable.get());
     eprintln!("structural mutations: {STRUCTURE_CASES} cases: {unserializable} without a TOML form, {tally:?}");
-    assert!(tally.rejected > 0 && tally.built_and_ran > 0, "{tally:?}");
+    tally.assert_reached_simulator(STRUCTURE_CASES, STRUCTURE_MUTANTS_RUN);
 }
