@@ -302,21 +302,23 @@ fn lyapunov_function_decreases_backstepping_u2_locked() {
     );
 }
 
-/// Per pattern, the plain per-column min/max of every estimate a recorder was shown, and the
-/// ranges the last step it was shown carried.
+/// Per pattern, the plain per-column min/max of every estimate a recorder was shown so far,
+/// compared at every step with the ranges the bank published with that step; the first
+/// step at which they disagree is kept.
 #[derive(Default)]
 struct RangeScan {
     plain: Vec<(Vec<f64>, Vec<f64>)>,
-    last: Vec<(Vec<f64>, Vec<f64>)>,
+    steps: u64,
+    first_mismatch: Option<String>,
 }
 impl Recorder for RangeScan {
     fn begin(&mut self, _: &RunInfo) -> Result<(), RecordError> {
         Ok(())
     }
     fn step(&mut self, v: &StepView<'_>) -> Result<(), RecordError> {
+        self.steps += 1;
         self.plain.resize_with(v.patterns.len(), Default::default);
-        self.last.resize_with(v.patterns.len(), Default::default);
-        for ((p, (lo, hi)), last) in v.patterns.iter().zip(&mut self.plain).zip(&mut self.last) {
+        for (i, (p, (lo, hi))) in v.patterns.iter().zip(&mut self.plain).enumerate() {
             let h = p.chi.len();
             let (np, nr) = (p.theta.len() / h, p.rho.len() / h);
             let width = 1 + np + nr;
@@ -331,7 +333,12 @@ impl Recorder for RangeScan {
                     hi[c] = hi[c].max(x);
                 }
             }
-            *last = (p.range_lo.to_vec(), p.range_hi.to_vec());
+            if self.first_mismatch.is_none() && (p.range_lo != &lo[..] || p.range_hi != &hi[..]) {
+                self.first_mismatch = Some(format!(
+                    "step {} (t = {} s), pattern {i}: the bank's ranges lo {:?} hi {:?}, the plain scan's lo {lo:?} hi {hi:?}",
+                    v.step, v.t, p.range_lo, p.range_hi
+                ));
+            }
         }
         Ok(())
     }
@@ -365,9 +372,11 @@ fn estimate_ranges_are_those_of_every_published_estimate() {
         let mut scan = RangeScan::default();
         built.simulation.run(&built.info, &mut [&mut scan, &mut built.metrics]).unwrap();
         let summary = built.metrics.summary(built.patterns_left_out.clone());
+        assert_eq!(scan.steps, sc.config().timing.steps(), "{name} {mode:?}: steps seen");
+        assert_eq!(scan.first_mismatch, None, "{name} {mode:?}");
+        assert_eq!(scan.plain.len(), summary.estimates.len(), "{name} {mode:?}: patterns");
         let mut moved = 0;
-        for (i, ((plain, last), est)) in scan.plain.iter().zip(&scan.last).zip(&summary.estimates).enumerate() {
-            assert_eq!((&plain.0, &plain.1), (&last.0, &last.1), "{name} {mode:?} pattern {i}");
+        for (i, (plain, est)) in scan.plain.iter().zip(&summary.estimates).enumerate() {
             let np = est.theta.len();
             assert_eq!((est.chi.min, est.chi.max), (plain.0[0], plain.1[0]), "{name} pattern {i}: χ");
             for (l, r) in est.theta.iter().enumerate() {
