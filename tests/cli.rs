@@ -863,9 +863,9 @@ fn run_qp_with_clarabel_solves_qps() {
     let s: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{stdout}"));
     check_summary(&s, "qp");
     assert!(uint(&s, "qp_solves") > 0, "{}", s["qp_solves"]);
-    if let Some(c) = s.get("clarabel_solves") {
-        assert!(c.as_u64().is_some_and(|c| c > 0), "--solver clarabel, but clarabel_solves = {c}");
-    }
+    // (`uint` panics if the key is missing or not a count)
+    let clarabel = uint(&s, "clarabel_solves");
+    assert!(clarabel > 0, "--solver clarabel, but clarabel_solves = {clarabel}");
     assert_eq!(entries(&out), vec!["qp.mcap".to_string(), "qp.svg".to_string()]);
 }
 
