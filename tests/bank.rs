@@ -333,10 +333,21 @@ impl Recorder for RangeScan {
                     hi[c] = hi[c].max(x);
                 }
             }
-            if self.first_mismatch.is_none() && (p.range_lo != &lo[..] || p.range_hi != &hi[..]) {
+            if self.first_mismatch.is_some() {
+                continue;
+            }
+            if p.range_lo.len() != width || p.range_hi.len() != width {
                 self.first_mismatch = Some(format!(
-                    "step {} (t = {} s), pattern {i}: the bank's ranges lo {:?} hi {:?}, the plain scan's lo {lo:?} hi {hi:?}",
-                    v.step, v.t, p.range_lo, p.range_hi
+                    "step {}, pattern {i}: the bank's ranges have {} and {} columns, not {width}",
+                    v.step,
+                    p.range_lo.len(),
+                    p.range_hi.len()
+                ));
+            } else if let Some(c) = (0..width).find(|&c| (p.range_lo[c], p.range_hi[c]) != (lo[c], hi[c])) {
+                // (columns: χ, then θ (np), then ρ (nr))
+                self.first_mismatch = Some(format!(
+                    "step {} (t = {} s), pattern {i}, column {c}: the bank's range [{:e}, {:e}], the plain scan's [{:e}, {:e}]",
+                    v.step, v.t, p.range_lo[c], p.range_hi[c], lo[c], hi[c]
                 ));
             }
         }
