@@ -2,6 +2,7 @@
 
 mod common;
 
+mod architecture;
 mod bank;
 mod campaign;
 mod cli;
