@@ -1,19 +1,16 @@
 //! Run events: what happened at a time during a run, beyond the per-step numbers — the
 //! scenario's failures starting and ending, each solver fallback, a divergence, an
-//! interruption. The loop hands each to every recorder ([`Recorder::event`]); the MCAP
-//! recorder writes them to `/events` as `foxglove.Log` messages, and [`EventLog`] keeps the
-//! first few (and the counts) for the summary.
+//! interruption. Plain data: the simulation loop hands each event to every recorder (the MCAP
+//! recorder writes them to `/events` as `foxglove.Log` messages, the event log keeps the first
+//! few and the counts for the summary); this module knows nothing of recorders.
 //!
 //! A fallback is reported by the bank in its [`StepStats`](crate::control::StepStats) as a
 //! [`FallbackLog`]: a fixed-capacity record of the step's first [`FALLBACK_LOG_LEN`]
 //! fallbacks (pattern, Clarabel status, iterations), so that reporting one allocates nothing;
 //! further fallbacks of the same step are counted (`StepStats::fallbacks`) and reported as one
 //! [`RunEvent::FallbacksNotListed`].
-//!
-//! [`Recorder::event`]: crate::record::Recorder::event
 
 use crate::divergence::{short, Divergence};
-use crate::record::{RecordError, Recorder, RunInfo, StepView};
 use afc_allocation::ClarabelStatus;
 use serde::Serialize;
 
@@ -153,62 +150,6 @@ pub struct EventEntry {
     pub level: Level,
     pub kind: &'static str,
     pub message: String,
-}
-
-/// How many events the summary lists.
-pub const SUMMARY_EVENTS: usize = 10;
-/// How many solver fallbacks the summary lists (besides the first events).
-pub const SUMMARY_FALLBACKS: usize = 5;
-
-/// A recorder that keeps the first [`SUMMARY_EVENTS`] events and the first
-/// [`SUMMARY_FALLBACKS`] solver fallbacks, and counts them all by kind.
-/// Its storage is reserved at `begin`, so a run allocates only for the first few events.
-#[derive(Debug, Default)]
-pub struct EventLog {
-    patterns: Vec<String>,
-    pub first: Vec<EventEntry>,
-    pub first_fallbacks: Vec<EventEntry>,
-    pub failures: u64,
-    pub fallbacks: u64,
-    pub total: u64,
-}
-
-impl Recorder for EventLog {
-    fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError> {
-        self.patterns = info.patterns.iter().map(|p| p.name.clone()).collect();
-        self.first = Vec::with_capacity(SUMMARY_EVENTS);
-        self.first_fallbacks = Vec::with_capacity(SUMMARY_FALLBACKS);
-        Ok(())
-    }
-    fn step(&mut self, _: &StepView<'_>) -> Result<(), RecordError> {
-        Ok(())
-    }
-    fn event(&mut self, e: &RunEvent<'_>) -> Result<(), RecordError> {
-        self.total += 1;
-        match e {
-            RunEvent::FailureStart { .. } => self.failures += 1,
-            RunEvent::Fallback { .. } => self.fallbacks += 1,
-            RunEvent::FallbacksNotListed { count, .. } => self.fallbacks += u64::from(*count),
-            _ => {}
-        }
-        let entry = || EventEntry {
-            t: e.t(),
-            level: e.level(),
-            kind: e.kind(),
-            message: e.message(&self.patterns),
-        };
-        let fallback = matches!(e, RunEvent::Fallback { .. } | RunEvent::FallbacksNotListed { .. });
-        if fallback && self.first_fallbacks.len() < SUMMARY_FALLBACKS {
-            self.first_fallbacks.push(entry());
-        }
-        if self.first.len() < SUMMARY_EVENTS {
-            self.first.push(entry());
-        }
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), RecordError> {
-        Ok(())
-    }
 }
 
 #[cfg(test)]

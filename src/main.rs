@@ -3,7 +3,6 @@
 //! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed, 3 a run
 //! diverged, 130 interrupted (SIGINT/SIGTERM; the outputs hold the run up to there).
 
-use afc::events::EventLog;
 use afc::outcome::{RunReport, Status};
 use afc::progress::Progress;
 use afc::record::csv::CsvRecorder;
@@ -11,7 +10,7 @@ use afc::record::mcap::McapRecorder;
 use afc::record::plot::read_trace;
 use afc::record::svg::compare_figure;
 use afc::record::svg::SvgPlotRecorder;
-use afc::record::Recorder;
+use afc::record::{EventLog, Recorder};
 use afc::scenario::{self, builtin, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};

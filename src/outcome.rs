@@ -3,7 +3,8 @@
 //! events ([`EventLog`]). Serialized flat: the summary's keys and `status`, `stop`, `events`.
 
 use crate::divergence::Divergence;
-use crate::events::{EventEntry, EventLog};
+use crate::events::EventEntry;
+use crate::record::EventLog;
 use crate::metrics::Summary;
 use crate::sim::SimError;
 use serde::Serialize;

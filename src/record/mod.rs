@@ -39,6 +39,7 @@
 //! one.
 
 pub mod csv;
+pub mod event_log;
 pub mod mcap;
 pub mod plot;
 pub mod svg;
@@ -54,6 +55,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 pub use check::{RunProblem, StepFault, StepShape};
+pub use event_log::EventLog;
 pub use file::{open_temp_files, remove_stale_temp_files, remove_temp_files, temp_file_pid};
 
 /// Writes `bytes` to `path` atomically (a temporary file next to it, synced and renamed onto
