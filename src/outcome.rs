@@ -4,8 +4,8 @@
 
 use crate::divergence::Divergence;
 use crate::events::EventEntry;
-use crate::record::EventLog;
 use crate::metrics::Summary;
+use crate::record::EventLog;
 use crate::sim::SimError;
 use serde::Serialize;
 
