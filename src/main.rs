@@ -7,9 +7,8 @@ use afc::outcome::{RunReport, Status};
 use afc::progress::Progress;
 use afc::record::csv::CsvRecorder;
 use afc::record::mcap::McapRecorder;
-use afc::record::plot::read_trace;
-use afc::record::svg::compare_figure;
-use afc::record::svg::SvgPlotRecorder;
+use afc::record::plot::{read_trace, PlotError};
+use afc::record::svg::{compare_figure, SvgPlotRecorder, Trace};
 use afc::record::{EventLog, Recorder};
 use afc::scenario::{self, builtin, AllocationMode, Overrides, Scenario, ScenarioError, SolverChoice};
 use clap::{Parser, Subcommand};
@@ -285,7 +284,7 @@ fn compare(args: RunArgs) -> Result<Status, Failure> {
         let compare_svg = out.join("compare.svg");
         let traces = [out.join("fixed.mcap"), out.join("qp.mcap")]
             .iter()
-            .map(|p| read_trace(p))
+            .map(|p| read_log(p))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| Failure::Run(e.to_string()))?;
         let limits = (&sc.config.limits.lower[..], &sc.config.limits.upper[..]);
@@ -312,10 +311,15 @@ fn sweep(args: afc::campaign::cli::SweepArgs) -> Result<Status, Failure> {
     Ok(Status::Completed)
 }
 
+/// A run's figure data read back from its log, with its plant's units.
+fn read_log(path: &Path) -> Result<Trace, PlotError> {
+    read_trace(path, scenario::logged_units)
+}
+
 /// `afc plot`: the run's figure, redrawn from its log.
 fn plot(mcap: &Path, out: Option<PathBuf>) -> Result<Status, Failure> {
     let out = out.unwrap_or_else(|| mcap.with_extension("svg"));
-    let trace = read_trace(mcap).map_err(|e| Failure::Input(e.to_string()))?;
+    let trace = read_log(mcap).map_err(|e| Failure::Input(e.to_string()))?;
     let svg = trace.figure(&out).map_err(|e| Failure::Run(e.to_string()))?;
     afc::record::write_atomic(&out, svg.as_bytes()).map_err(|e| Failure::Run(e.to_string()))?;
     println!("written: {}", out.display());

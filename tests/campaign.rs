@@ -510,6 +510,33 @@ fn compare_overlays_fixed_and_qp_and_plot_redraws_a_run_from_its_log() {
     assert_eq!(o.status.code(), Some(2), "a scenario is not a log");
 }
 
+/// The units a figure redrawn from a log gets: the log holds none, so they come from the
+/// plant rebuilt from the `[system]` table of the scenario text it carries.
+#[test]
+fn a_logged_run_gets_its_plant_units_back_from_its_scenario_text() {
+    use afc::scenario::{logged_units, AllocationMode};
+    for name in [
+        "ch4_lock_in_place",
+        "ch5_one_failure",
+        "ch6_lock_in_place",
+        "ch7_constant_failure",
+        "ch8_leg_units",
+    ] {
+        let built = crate::common::scenario(name, &[])
+            .build(crate::common::overrides(AllocationMode::Qp))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let info = built.info;
+        assert_eq!(info.physical_units.outputs.len(), info.output_names.len(), "{name}");
+        assert_eq!(logged_units(&info), Ok(info.physical_units), "{name}");
+        let mut other = info.clone();
+        other.system = "platform_ch0".into();
+        assert!(logged_units(&other).unwrap_err().contains("platform_ch0"), "{name}");
+        let mut bare = info.clone();
+        bare.scenario_text = "description = \"no system\"\n".into();
+        assert!(logged_units(&bare).unwrap_err().contains("[system]"), "{name}");
+    }
+}
+
 /// Every `/topic.field…` path of a Foxglove layout, e.g. `/tracking.output[0]`.
 fn layout_paths(v: &Value, out: &mut Vec<String>) {
     match v {

@@ -12,8 +12,9 @@
 use super::draw::{scaled_text, Drawn};
 use super::{run_metrics, CampaignError, Row};
 use crate::control::AllocationMode;
+use crate::plants::PhysicalUnits;
 use crate::progress::Progress;
-use crate::record::svg::{norm_unit, units, with_unit, Axis, Chart, Line, Panel, Rule, Scale, Shade, PALETTE};
+use crate::record::svg::{norm_unit, with_unit, Axis, Chart, Line, Panel, Rule, Scale, Shade, PALETTE};
 use crate::record::write_atomic;
 use crate::scenario::{self, Overrides, Scenario, SolverChoice};
 use rayon::prelude::*;
@@ -126,6 +127,9 @@ pub struct LimitSweep {
     pub system: String,
     /// names of the controlled outputs
     pub outputs: Vec<String>,
+    /// the plant's units, for the figure (not in `limits.json`)
+    #[serde(skip)]
+    pub physical_units: PhysicalUnits,
     /// the scenario's own limits (factor 1)
     pub lower: Vec<f64>,
     pub upper: Vec<f64>,
@@ -211,16 +215,17 @@ pub fn run(
         .iter()
         .map(|&m| breakdown(m, &points.iter().filter(|p| p.allocation == m).collect::<Vec<_>>()))
         .collect();
-    let (system, outputs) = sc
+    let (system, outputs, physical_units) = sc
         .config
         .system
         .plant()
-        .map(|p| (p.name().to_string(), p.output_names()))
+        .map(|p| (p.name().to_string(), p.output_names(), p.physical_units()))
         .unwrap_or_default();
     Ok(LimitSweep {
         scenario: sc.name.clone(),
         system,
         outputs,
+        physical_units,
         lower: limits.lower.clone(),
         upper: limits.upper.clone(),
         scales,
@@ -271,8 +276,11 @@ fn limits_text(r: &LimitSweep) -> String {
 pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
     let (lo, hi) = (r.scales[0], *r.scales.last().expect("at least one scale"));
     let (lo, hi) = if hi > lo { (lo, hi) } else { (lo * 0.9, hi * 1.1) };
-    let (out_units, effort_unit) = units(&r.system, &r.outputs);
-    let norm_unit = norm_unit(&out_units);
+    let PhysicalUnits {
+        outputs: out_units,
+        effort: effort_unit,
+    } = r.physical_units;
+    let norm_unit = norm_unit(out_units);
     let x = Axis {
         lo,
         hi,

@@ -113,7 +113,7 @@
 //! The true M_c, I_r, I_p can change during a run ([`Plant::set_parameter`]: `m_c`, `i_r`,
 //! `i_p`), as in the thesis's run where the mass drops to 0.9 M_c at the failure.
 
-use super::{LagrangianModel, Plant, PlantError};
+use super::{LagrangianModel, PhysicalUnits, Plant, PlantError};
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
 
 /// Number of legs.
@@ -403,6 +403,12 @@ impl Plant for HelicopterCh8 {
     }
     fn output_names(&self) -> Vec<String> {
         vec!["h".into(), "roll".into(), "pitch".into()]
+    }
+    fn physical_units(&self) -> PhysicalUnits {
+        PhysicalUnits {
+            outputs: &["m", "rad", "rad"],
+            effort: "N\u{b7}m",
+        }
     }
     fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>) {
         let (q, qd) = Self::unpack(x);

@@ -86,7 +86,7 @@
 //! With thesis values (I_p of §5.5.1, m_s = 3 kg, k = b = 1): `EᵀM_sE = 0.135 I`,
 //! `K_θ = B_θ = 0.045 I`.
 
-use super::{BacksteppingModel, Plant, PlantError};
+use super::{BacksteppingModel, PhysicalUnits, Plant, PlantError};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x6, Matrix6x3, Rotation3, SMatrix, Vector3, Vector6};
 
 /// The physical parameters of the hexapod (SI units).
@@ -345,6 +345,12 @@ impl Plant for HexapodCh5 {
     }
     fn output_names(&self) -> Vec<String> {
         vec!["theta_x".into(), "theta_y".into(), "theta_z".into()]
+    }
+    fn physical_units(&self) -> PhysicalUnits {
+        PhysicalUnits {
+            outputs: &["rad", "rad", "rad"],
+            effort: "N",
+        }
     }
     fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>) {
         let (q, qd) = Self::unpack(x);

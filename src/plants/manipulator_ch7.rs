@@ -134,7 +134,7 @@
 //! * Friction smoothing as above; the thesis's C_c row repetition and the typos of eq. 7.5 are
 //!   not carried over.
 
-use super::{LagrangianModel, Plant, PlantError};
+use super::{LagrangianModel, PhysicalUnits, Plant, PlantError};
 use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector2};
 
 /// Number of physical parameters π = (θ₁…θ₉, f_v1…f_v3, f_c1…f_c3).
@@ -626,6 +626,12 @@ impl Plant for ManipulatorCh7 {
     }
     fn output_names(&self) -> Vec<String> {
         vec!["x".into(), "y".into()]
+    }
+    fn physical_units(&self) -> PhysicalUnits {
+        PhysicalUnits {
+            outputs: &["m", "m"],
+            effort: "N\u{b7}m",
+        }
     }
     /// `q̈_o = M⁻¹ (Jᵀ(τ_a − f_a) − C q̇_o)`.
     fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>) {

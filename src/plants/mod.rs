@@ -27,6 +27,8 @@ pub trait Plant: Send + Sync {
     fn n_outputs(&self) -> usize;
     fn n_actuators(&self) -> usize;
     fn output_names(&self) -> Vec<String>;
+    /// The physical units of the outputs and of the actuators' efforts (figure labels).
+    fn physical_units(&self) -> PhysicalUnits;
     /// `ẋ = F(x, τ)` with τ the efforts that reached the plant.
     fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>);
     /// The controlled outputs y(x).
@@ -65,6 +67,16 @@ pub trait Plant: Send + Sync {
     fn as_lagrangian(&self) -> Option<&dyn LagrangianModel> {
         None
     }
+}
+
+/// The physical units of a plant's outputs and of its actuators' efforts, as the figures
+/// label their axes (an empty string: no unit shown).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PhysicalUnits {
+    /// one per controlled output, in the order of [`Plant::output_names`] (e.g. "m", "rad")
+    pub outputs: &'static [&'static str],
+    /// the unit of every actuator's effort (e.g. "N", "N·m")
+    pub effort: &'static str,
 }
 
 /// Why a plant cannot start from, or continue at, a state, or take a parameter value.
@@ -143,4 +155,25 @@ pub trait LagrangianModel: Send + Sync {
     );
     /// θ*, for tests and reports only — a controller must not read it.
     fn true_params(&self) -> DVector<f64>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_plant_names_a_unit_per_output() {
+        let plants: [Box<dyn Plant>; 5] = [
+            Box::new(PlatformCh4::default()),
+            Box::new(HexapodCh5::default()),
+            Box::new(PlatformCh6::default()),
+            Box::new(ManipulatorCh7::default()),
+            Box::new(HelicopterCh8::default()),
+        ];
+        for p in &plants {
+            let units = p.physical_units();
+            assert_eq!(units.outputs.len(), p.n_outputs(), "{}", p.name());
+            assert!(units.outputs.iter().chain([&units.effort]).all(|u| !u.is_empty()), "{}", p.name());
+        }
+    }
 }

@@ -39,7 +39,7 @@
 //! u₃ cannot fail: columns 1 and 2 of g₂ are parallel (both left actuators push the same
 //! generalized directions), so without u₃ the rank is 1 (thesis §4.1.4).
 
-use super::{check_positive_parameters, BacksteppingModel, Plant, PlantError};
+use super::{check_positive_parameters, BacksteppingModel, PhysicalUnits, Plant, PlantError};
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Vector3};
 
 /// The scenario file's `[system]` keys are the field names (`m_p`, `i_p` for the platform);
@@ -124,6 +124,12 @@ impl Plant for PlatformCh4 {
     }
     fn output_names(&self) -> Vec<String> {
         vec!["h".into(), "theta".into()]
+    }
+    fn physical_units(&self) -> PhysicalUnits {
+        PhysicalUnits {
+            outputs: &["m", "rad"],
+            effort: "N",
+        }
     }
     fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>) {
         let (q, qd) = Self::unpack(x);

@@ -21,7 +21,7 @@
 //!
 //! τ₃ cannot fail: without it `E` has rank 1 (thesis §6.4.2).
 
-use super::{check_positive_parameters, LagrangianModel, Plant, PlantError};
+use super::{check_positive_parameters, LagrangianModel, PhysicalUnits, Plant, PlantError};
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 
 /// The scenario file's `[system]` keys are the field names (`m_p`, `i_p` for the platform);
@@ -91,6 +91,12 @@ impl Plant for PlatformCh6 {
     }
     fn output_names(&self) -> Vec<String> {
         vec!["x_o1".into(), "x_o2".into()]
+    }
+    fn physical_units(&self) -> PhysicalUnits {
+        PhysicalUnits {
+            outputs: &["m", "m"],
+            effort: "N",
+        }
     }
     fn derivative(&self, x: &DVector<f64>, tau: &DVector<f64>, dx: &mut DVector<f64>) {
         let rhs = Self::generalized_force(tau) - self.gravity_vector();

@@ -14,6 +14,7 @@ use super::session::{OwnedPattern, OwnedStep};
 use super::svg::SvgPlotRecorder;
 use super::{PatternInfo, Recorder, RunInfo};
 use crate::control::{AllocationMode, StepStats};
+use crate::plants::PhysicalUnits;
 
 pub(crate) const TS: f64 = 0.01;
 
@@ -58,6 +59,10 @@ pub(crate) fn info() -> RunInfo {
         allocation: AllocationMode::Qp,
         family: "slotine_li".into(),
         output_names: vec!["h".into(), "theta".into()],
+        physical_units: PhysicalUnits {
+            outputs: &["m", "rad"],
+            effort: "N",
+        },
         actuators: 3,
         params: 2,
         basis_len: 2,

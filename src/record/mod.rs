@@ -70,6 +70,7 @@ pub use session::FileRecorder;
 
 use crate::control::{AllocationMode, PatternView, StepStats};
 use crate::events::RunEvent;
+use crate::plants::PhysicalUnits;
 
 /// What a recorder learns once, before the first step.
 #[derive(Debug, Clone)]
@@ -85,6 +86,9 @@ pub struct RunInfo {
     pub family: String,
     /// names of the controlled outputs, e.g. ["h", "theta"]
     pub output_names: Vec<String>,
+    /// the plant's units of the outputs (in the order of `output_names`) and of the efforts,
+    /// for the figures' labels
+    pub physical_units: PhysicalUnits,
     /// number of actuators m
     pub actuators: usize,
     /// number of unknown plant parameters p (0 for backstepping)

@@ -5,7 +5,9 @@
 //! figure has the same curves as the one written during the run. The run's description comes
 //! from the `parameters` metadata (scenario, system, allocation, family, sample and record
 //! periods, duration), the output names from the `/tracking` schema, the patterns from the
-//! first `/estimates` message. Failure windows are read from the recorded `/failures`
+//! first `/estimates` message, the scenario text from the attachment. The log holds no
+//! physical units: the caller derives them from that description (rebuilding the plant from
+//! the scenario text), so that the figure's labels are the plant's own. Failure windows are read from the recorded `/failures`
 //! messages, so a failure that starts or ends between two recorded steps is shaded from the
 //! next recorded step (the figure written during the run sees every control step).
 
@@ -17,6 +19,7 @@ use serde_json::Value;
 use super::svg::Trace;
 use super::{PatternInfo, RunInfo};
 use crate::control::AllocationMode;
+use crate::plants::PhysicalUnits;
 
 /// Why a log could not be read back.
 #[derive(Debug, thiserror::Error)]
@@ -54,8 +57,10 @@ struct Pending {
     failures: Option<Value>,
 }
 
-/// Reads the MCAP log at `path` into the trace its figure is drawn from.
-pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
+/// Reads the MCAP log at `path` into the trace its figure is drawn from. The log holds no
+/// units: `physical_units` derives them from the run's description read from the log, or
+/// says why it cannot.
+pub fn read_trace(path: &Path, physical_units: impl FnOnce(&RunInfo) -> Result<PhysicalUnits, String>) -> Result<Trace, PlotError> {
     let err = |message: String| PlotError {
         path: path.display().to_string(),
         message,
@@ -100,6 +105,14 @@ pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
         }
     }
     let output_names = output_names.ok_or_else(|| err("no /tracking channel with the outputs' names".into()))?;
+    let scenario_text = match summary.attachment_indexes.iter().find(|a| a.media_type == "application/toml") {
+        Some(index) => {
+            let a = ::mcap::read::attachment(&bytes, index).map_err(|e| err(format!("attachment: {e}")))?;
+            String::from_utf8(a.data.into_owned()).map_err(|_| err("the scenario attachment is not UTF-8".into()))?
+        }
+        None => return Err(err("no scenario attachment: not an afc log".into())),
+    };
+    let mut physical_units = Some(physical_units);
     let mut trace: Option<Trace> = None;
     let mut pending = Pending::default();
     let stream = ::mcap::MessageStream::new(&bytes).map_err(|e| err(format!("not an MCAP file: {e}")))?;
@@ -145,13 +158,14 @@ pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
                                 }
                             })
                             .collect();
-                        let info = RunInfo {
+                        let mut info = RunInfo {
                             scenario: param("scenario")?,
-                            scenario_text: String::new(),
+                            scenario_text: scenario_text.clone(),
                             system: param("system")?,
                             allocation,
                             family: param("family")?,
                             output_names: output_names.clone(),
+                            physical_units: PhysicalUnits::default(),
                             actuators: m,
                             params: 0,
                             basis_len: 0,
@@ -160,6 +174,8 @@ pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
                             duration,
                             parameters: Vec::new(),
                         };
+                        let units_of = physical_units.take().expect("the first step builds the run's description");
+                        info.physical_units = units_of(&info).map_err(|e| err(format!("the run's units: {e}")))?;
                         trace.insert(Trace::new(&info, every))
                     }
                 };

@@ -23,10 +23,12 @@ pub use schema::ScenarioFile;
 
 use crate::control::{AllocationSetup, Bank};
 use crate::metrics::MetricsRecorder;
+use crate::plants::PhysicalUnits;
 use crate::record::{PatternInfo, RunInfo};
 use crate::sim::Simulation;
 use afc_allocation::QpSettings;
 use locate::Locator;
+use schema::SystemSpec;
 use std::path::Path;
 
 /// A scenario error: where, which field, what was expected.
@@ -81,6 +83,26 @@ pub struct Built {
     pub metrics: MetricsRecorder,
     pub patterns_left_out: Vec<String>,
     pub record_period: f64,
+}
+
+/// The physical units of a logged run (its log holds none): those of the plant rebuilt from
+/// the `[system]` table of the run's scenario text, the rest of the file unread; that plant
+/// must be the run's system.
+pub fn logged_units(info: &RunInfo) -> Result<PhysicalUnits, String> {
+    let text: toml::Table = toml::from_str(&info.scenario_text).map_err(|e| format!("the scenario text: {}", e.message().trim()))?;
+    let system = text.get("system").cloned().ok_or("the scenario text has no [system] table")?;
+    let spec: SystemSpec = system
+        .try_into()
+        .map_err(|e: toml::de::Error| format!("[system]: {}", e.message().trim()))?;
+    let plant = spec.plant().map_err(|e| format!("[system]: {e}"))?;
+    if plant.name() != info.system {
+        return Err(format!(
+            "the scenario text is of system {}, the log of {}",
+            plant.name(),
+            info.system
+        ));
+    }
+    Ok(plant.physical_units())
 }
 
 /// Reads and validates a scenario file. Errors name the file, line, column and field.
@@ -207,6 +229,7 @@ impl Scenario {
             allocation: mode,
             family: cfg.family.name().to_string(),
             output_names: plant.output_names(),
+            physical_units: plant.physical_units(),
             actuators: m,
             params: p,
             basis_len: cfg.bank.basis.first().map_or(0, Vec::len),

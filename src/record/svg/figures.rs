@@ -6,6 +6,7 @@ use super::chart::{Chart, Line, Panel, Rule, Shade};
 use super::decimate::MAX_POINTS;
 use super::style::{FAILURE_TEXT, PALETTE, REFERENCE, REFERENCE_DASH, STYLES};
 use super::trace::{Layout, Trace, Window};
+use crate::plants::PhysicalUnits;
 use crate::record::{RecordError, RunInfo, RunProblem};
 
 impl Trace {
@@ -38,24 +39,6 @@ impl Trace {
             value,
         })
     }
-}
-
-/// Physical units of a system's outputs and of its actuators' efforts (by the system's name;
-/// empty for a system this table does not know).
-pub fn units(system: &str, outputs: &[String]) -> (Vec<&'static str>, &'static str) {
-    let angle = |o: &String| o.starts_with("theta") || o == "roll" || o == "pitch";
-    let (out, effort): (Vec<&'static str>, &'static str) = match system {
-        "platform_ch4" | "platform_ch6" | "manipulator_ch7" | "helicopter_ch8" | "hexapod_ch5" => (
-            outputs.iter().map(|o| if angle(o) { "rad" } else { "m" }).collect(),
-            if matches!(system, "manipulator_ch7" | "helicopter_ch8") {
-                "N\u{b7}m"
-            } else {
-                "N"
-            },
-        ),
-        _ => (vec![""; outputs.len()], ""),
-    };
-    (out, effort)
 }
 
 /// `label (unit)`, or the label alone without a unit.
@@ -124,7 +107,10 @@ pub(crate) type Limits<'a> = (&'a [f64], &'a [f64]);
 /// effort panel.
 fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -> Vec<Panel> {
     let l = Layout::of(info);
-    let (out_units, effort_unit) = units(&info.system, &info.output_names);
+    let PhysicalUnits {
+        outputs: out_units,
+        effort: effort_unit,
+    } = info.physical_units;
     let single = runs.len() == 1;
     let suffix = |run: &Overlay<'_>| if single { String::new() } else { format!(" {}", run.name) };
     let curve = |run: &Overlay<'_>, label: String, color, dash, series: usize| Line {
@@ -163,11 +149,15 @@ fn panels_of(info: &RunInfo, runs: &[Overlay<'_>], limits: Option<Limits<'_>>) -
             // the reference last, so it stays visible over the runs
             lines.last_mut().expect("a reference").dash = Some("2 3");
         }
-        panels.push(Panel::new(with_unit(name, out_units[i]), Scale::linear(lo, hi), lines));
+        panels.push(Panel::new(
+            with_unit(name, out_units.get(i).copied().unwrap_or("")),
+            Scale::linear(lo, hi),
+            lines,
+        ));
     }
     let (lo, hi) = value_range(runs.iter().map(|r| &r.points[l.error_norm()][..]));
     panels.push(Panel::new(
-        with_unit("\u{2016}y \u{2212} y_r\u{2016}\u{2082}", norm_unit(&out_units)),
+        with_unit("\u{2016}y \u{2212} y_r\u{2016}\u{2082}", norm_unit(out_units)),
         Scale::log(lo, hi),
         runs.iter()
             .enumerate()

@@ -63,7 +63,7 @@ pub use axes::ERROR_FLOOR;
 pub(crate) use axes::{linear_ticks, Axis, Scale};
 pub(crate) use chart::{Chart, Line, Panel, Rule, Shade};
 pub use decimate::MAX_POINTS;
-pub use figures::{compare_figure, units};
+pub use figures::compare_figure;
 pub(crate) use figures::{norm_unit, with_unit};
 pub use recorder::{SvgFormat, SvgPlotRecorder};
 pub(crate) use style::PALETTE;

@@ -126,6 +126,15 @@ fn output_is_well_formed_with_one_polyline_per_series() {
     for legend in ["h reference", "u3", "pattern a3_failed", "error norm"] {
         assert!(texts.contains(&legend), "legend `{legend}`");
     }
+    // the axis labels carry the run's physical units
+    for label in [
+        "h (m)",
+        "theta (rad)",
+        "\u{2016}y \u{2212} y_r\u{2016}\u{2082} (output units)",
+        "applied effort (N)",
+    ] {
+        assert!(texts.contains(&label), "label `{label}` in {texts:?}");
+    }
     // readable time ticks: 0, 0.1, …, 1
     for tick in ["0", "0.1", "0.5", "1.0"] {
         assert!(texts.contains(&tick), "tick {tick} in {texts:?}");
