@@ -918,20 +918,7 @@ fn same_input_same_mcap_messages() {
 
 #[test]
 fn mcap_passes_the_python_checker() {
-    let python = Command::new("python3").args(["-c", "import mcap"]).output();
-    if !python.as_ref().is_ok_and(|o| o.status.success()) {
-        let why = match &python {
-            Ok(o) => text(&o.stderr),
-            Err(e) => e.to_string(),
-        };
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but the `mcap` Python package is not importable (pip install mcap): {why}"
-        );
-        eprintln!(
-            "notice: mcap_passes_the_python_checker skipped: `python3 -c 'import mcap'` failed ({})",
-            why.trim()
-        );
+    if !crate::common::python_mcap("mcap_passes_the_python_checker") {
         return;
     }
     let dir = TempDir::new("mcap_passes_the_python_checker");

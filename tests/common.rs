@@ -1,6 +1,29 @@
 //! Shared helpers of the integration tests.
 
 use afc::scenario::{self, Overrides, Scenario};
+use std::io::Write as _;
+use std::process::Command;
+
+/// Whether the `mcap` Python package imports (`python3 -c "import mcap"`), for the checks
+/// by the official reader. With `CI` set it must (CI installs it), so its absence fails
+/// `test`; elsewhere the checks are skipped with a notice, written straight to stderr so
+/// that the test harness does not swallow it.
+pub fn python_mcap(test: &str) -> bool {
+    let why = match Command::new("python3").args(["-c", "import mcap"]).output() {
+        Ok(o) if o.status.success() => return true,
+        Ok(o) => String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("").trim().to_string(),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{test}: CI is set but the `mcap` Python package is not importable (pip install mcap): {why}"
+    );
+    let _ = writeln!(
+        std::io::stderr().lock(),
+        "notice: {test}: the checks by the official Python reader are skipped: `python3 -c 'import mcap'` failed ({why})"
+    );
+    false
+}
 
 /// SplitMix64: seeded, tiny, enough for test inputs.
 pub struct Rng(pub u64);

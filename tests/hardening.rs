@@ -10,6 +10,7 @@
 //! SIGINT, so `afc … & kill -INT $!` would test nothing.
 
 use crate::cli::{assert_no_panic, entries, fast_scenario, read_mcap, text, TempDir, MANIFEST_DIR};
+use crate::common::python_mcap;
 use serde_json::Value;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -41,22 +42,6 @@ fn json(o: &Output) -> Value {
 
 fn num(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
-}
-
-/// Whether `python3 -c "import mcap"` works; on CI it must.
-fn python_mcap(test: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import mcap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but the `mcap` Python package is missing"
-        );
-        eprintln!("notice: {test}: the Python checks are skipped (no `mcap` Python package)");
-    }
-    ok
 }
 
 /// `tools/check_mcap.py FILE`: the official reader opens the file, every message is strict JSON.
