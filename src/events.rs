@@ -58,31 +58,67 @@ impl FallbackLog {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Level {
+    /// detail for debugging
     Debug = 1,
+    /// an expected change (a failure ending, an interruption)
     Info = 2,
+    /// something the bank must compensate or that degraded a step (a failure, a fallback)
     Warning = 3,
+    /// the run cannot go on (a divergence)
     Error = 4,
+    /// the program cannot go on
     Fatal = 5,
 }
 
 /// Something that happened during a run. Borrowed data is valid only during the call.
 #[derive(Debug, Clone, Copy)]
 pub enum RunEvent<'a> {
-    /// failure unit `unit` (0-based) failed at `t`; `actuators` 0-based
-    FailureStart { t: f64, unit: usize, actuators: &'a [usize] },
+    /// failure unit `unit` failed at `t`
+    FailureStart {
+        /// the time, s
+        t: f64,
+        /// the failure unit, 0-based
+        unit: usize,
+        /// its actuators, 0-based
+        actuators: &'a [usize],
+    },
     /// failure unit `unit` recovered at `t`
-    FailureEnd { t: f64, unit: usize, actuators: &'a [usize] },
+    FailureEnd {
+        /// the time, s
+        t: f64,
+        /// the failure unit, 0-based
+        unit: usize,
+        /// its actuators, 0-based
+        actuators: &'a [usize],
+    },
     /// a QP solve of a compensator fell back (clip and re-fix) at the step at `t`
-    Fallback { t: f64, record: FallbackRecord },
+    Fallback {
+        /// the step's time, s
+        t: f64,
+        /// which compensator, and how Clarabel ended
+        record: FallbackRecord,
+    },
     /// `count` further fallbacks at the step at `t`, beyond the ones reported individually
-    FallbacksNotListed { t: f64, count: u32 },
-    /// the run left a bound at `t` and stops
-    Diverged { divergence: &'a Divergence },
+    FallbacksNotListed {
+        /// the step's time, s
+        t: f64,
+        /// the fallbacks not reported one by one
+        count: u32,
+    },
+    /// the run left a bound and stops
+    Diverged {
+        /// what left which bound, and when
+        divergence: &'a Divergence,
+    },
     /// a stop was requested (SIGINT/SIGTERM); the run stops with time `t` reached
-    Interrupted { t: f64 },
+    Interrupted {
+        /// the time reached, s
+        t: f64,
+    },
 }
 
 impl RunEvent<'_> {
+    /// When it happened, s of simulation time.
     pub fn t(&self) -> f64 {
         match *self {
             RunEvent::FailureStart { t, .. }
@@ -94,6 +130,7 @@ impl RunEvent<'_> {
         }
     }
 
+    /// How severe it is.
     pub fn level(&self) -> Level {
         match self {
             RunEvent::FailureStart { .. } | RunEvent::Fallback { .. } | RunEvent::FallbacksNotListed { .. } => Level::Warning,
@@ -146,9 +183,13 @@ impl RunEvent<'_> {
 /// An event as the summary lists it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EventEntry {
+    /// when it happened, s of simulation time
     pub t: f64,
+    /// how severe it is
     pub level: Level,
+    /// its kind ([`RunEvent::kind`])
     pub kind: &'static str,
+    /// its one-line message ([`RunEvent::message`])
     pub message: String,
 }
 

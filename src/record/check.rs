@@ -8,16 +8,35 @@ use afc_allocation::all_finite;
 /// A [`RunInfo`] that no recorder can work with, or a setting that does not fit it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunProblem {
+    /// a sample period that is not positive and finite (s)
     #[error("sample period must be positive and finite, got {0}")]
     SamplePeriod(f64),
+    /// a record period that is negative or not finite (s)
     #[error("record period must be non-negative and finite, got {0}")]
     RecordPeriod(f64),
+    /// a duration that is not positive and finite (s)
     #[error("duration must be positive and finite, got {0}")]
     Duration(f64),
+    /// a pattern names an actuator the run does not have
     #[error("pattern `{pattern}` names actuator index {index}, but there are {actuators} actuators")]
-    ActuatorIndex { pattern: String, index: usize, actuators: usize },
+    ActuatorIndex {
+        /// the pattern's name
+        pattern: String,
+        /// the 0-based index it names
+        index: usize,
+        /// the run's number of actuators
+        actuators: usize,
+    },
+    /// a run parameter repeats a key of the `parameters` metadata with another value
     #[error("parameter `{key}` given twice with different values: `{first}` and `{second}`")]
-    ParameterConflict { key: String, first: String, second: String },
+    ParameterConflict {
+        /// the key
+        key: String,
+        /// the value it had first
+        first: String,
+        /// the other value
+        second: String,
+    },
     /// runs drawn together (a compare figure) do not fit together
     #[error("{0}")]
     Mismatch(String),
@@ -27,15 +46,30 @@ pub enum RunProblem {
 /// (e.g. `` `patterns[1].theta[0][1]` (pattern a3_failed) ``).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StepFault {
+    /// a slice of another size than the run fixes
     #[error("field {field} has {got} values, expected {expected} (step {step})")]
     Length {
+        /// the field's path
         field: String,
+        /// its size
         got: usize,
+        /// the size the run fixes
         expected: usize,
+        /// the control step
         step: u64,
     },
+    /// a non-finite number in a step to be written (or a non-finite time)
     #[error("field {field} is {value} {}; a non-finite value in the simulation is a bug upstream", at(*.t, *.step))]
-    NonFinite { field: String, value: f64, t: f64, step: u64 },
+    NonFinite {
+        /// the field's path
+        field: String,
+        /// the value
+        value: f64,
+        /// the step's time, s
+        t: f64,
+        /// the control step
+        step: u64,
+    },
 }
 
 fn at(t: f64, step: u64) -> String {

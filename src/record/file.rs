@@ -236,6 +236,15 @@ impl Seek for OutputFile {
     }
 }
 
+/// Writes `bytes` to `path` atomically (a temporary file next to it, synced and renamed onto
+/// it): a half-written file never appears at `path`. For outputs that are not recorders
+/// (campaign tables, redrawn figures).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
+    let mut f = OutputFile::create(path)?;
+    f.put(bytes)?;
+    f.commit()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -45,27 +45,17 @@ pub mod plot;
 pub mod svg;
 
 mod check;
+mod error;
 mod file;
 mod session;
 
 #[cfg(test)]
 mod fixtures;
 
-use std::fmt;
-use std::path::PathBuf;
-
 pub use check::{RunProblem, StepFault, StepShape};
+pub use error::{Call, IoAction, RecordError, RecorderState};
 pub use event_log::EventLog;
-pub use file::{open_temp_files, remove_stale_temp_files, remove_temp_files, temp_file_pid};
-
-/// Writes `bytes` to `path` atomically (a temporary file next to it, synced and renamed onto
-/// it): a half-written file never appears at `path`. For outputs that are not recorders
-/// (campaign tables, redrawn figures).
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), RecordError> {
-    let mut f = file::OutputFile::create(path)?;
-    f.put(bytes)?;
-    f.commit()
-}
+pub use file::{open_temp_files, remove_stale_temp_files, remove_temp_files, temp_file_pid, write_atomic};
 pub use session::FileRecorder;
 
 use crate::control::{AllocationMode, PatternView, StepStats};
@@ -81,6 +71,7 @@ pub struct RunInfo {
     pub scenario_text: String,
     /// e.g. "platform_ch6"
     pub system: String,
+    /// fixed or QP allocation
     pub allocation: AllocationMode,
     /// "backstepping" or "slotine_li"
     pub family: String,
@@ -95,28 +86,37 @@ pub struct RunInfo {
     pub params: usize,
     /// number of basis functions per failed actuator
     pub basis_len: usize,
+    /// the bank's failure patterns, in its order
     pub patterns: Vec<PatternInfo>,
+    /// the control loop's sample period T_s, s
     pub sample_period: f64,
+    /// the scenario's duration, s
     pub duration: f64,
     /// flat key/value parameters stored as MCAP metadata
     pub parameters: Vec<(String, String)>,
 }
 
+/// One failure pattern of the bank: which actuators its compensator counts on.
 #[derive(Debug, Clone)]
 pub struct PatternInfo {
+    /// the pattern's name, e.g. "a3_failed"
     pub name: String,
-    /// 0-based actuator indices
+    /// the healthy actuators, 0-based
     pub healthy: Vec<usize>,
+    /// the failed actuators, 0-based, in the pattern's failed order
     pub failed: Vec<usize>,
 }
 
 /// Everything observable at one control step. Slices are valid only during the call.
 #[derive(Debug, Clone, Copy)]
 pub struct StepView<'a> {
+    /// the control step's number, from 0
     pub step: u64,
     /// simulation time, seconds from 0
     pub t: f64,
+    /// the controlled outputs y (n)
     pub output: &'a [f64],
+    /// the reference y_r (n)
     pub reference: &'a [f64],
     /// output − reference
     pub error: &'a [f64],
@@ -134,12 +134,15 @@ pub struct StepView<'a> {
     pub force_error: f64,
     /// what the bank's step cost and did: allocation time, QP / Clarabel solves, fallbacks, pinned rows
     pub stats: StepStats,
+    /// each compensator's estimates and command, in the order of `RunInfo::patterns`
     pub patterns: &'a [PatternView<'a>],
 }
 
 /// An observer of a run.
 pub trait Recorder {
+    /// The run's description, once, before the first step.
     fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError>;
+    /// One control step, every step of the run in order.
     fn step(&mut self, view: &StepView<'_>) -> Result<(), RecordError>;
     /// Something happened at a time ([`RunEvent`]: a failure starting or ending, a solver
     /// fallback, a divergence, an interruption); between `begin` and `finish`, after the step
@@ -158,107 +161,5 @@ pub fn chi_mean(chi: &[f64]) -> f64 {
         0.0
     } else {
         chi.iter().sum::<f64>() / chi.len() as f64
-    }
-}
-
-/// Errors of the file recorders; each names the file it is about.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    /// an operation on the output file or its directory failed
-    #[error("{}: cannot {action}: {source}", .path.display())]
-    Io {
-        path: PathBuf,
-        action: IoAction,
-        source: std::io::Error,
-    },
-    #[error("{}: not a file path", .path.display())]
-    NotAFile { path: PathBuf },
-    /// the MCAP writer failed
-    #[error("{}: MCAP: {source}", .path.display())]
-    Mcap { path: PathBuf, source: ::mcap::McapError },
-    /// a JSON document (`what`: a schema or a topic's message) could not be written
-    #[error("{}: {what}: JSON: {source}", .path.display())]
-    Json {
-        path: PathBuf,
-        what: String,
-        source: serde_json::Error,
-    },
-    /// the run, as `begin` sees it, does not suit the recorder
-    #[error("{}: {problem}", .path.display())]
-    Run { path: PathBuf, problem: RunProblem },
-    /// a step failed its shape check or, when written, its value check ([`StepShape`])
-    #[error("{}: {fault}", .path.display())]
-    Step { path: PathBuf, fault: StepFault },
-    #[error("{}: simulation time t = {t} s cannot be an MCAP log time (ns from 0)", .path.display())]
-    LogTime { path: PathBuf, t: f64 },
-    #[error("{}: cannot plot `{series}` at t = {t} s: value {value} is out of range", .path.display())]
-    Plot { path: PathBuf, series: String, t: f64, value: f64 },
-    #[error("{}: nothing to plot: no step was recorded", .path.display())]
-    NothingToPlot { path: PathBuf },
-    /// a call out of order: `begin` twice, a step before `begin` or after an error, …
-    #[error("{}: cannot {call}: {state}", .path.display())]
-    Lifecycle { path: PathBuf, call: Call, state: RecorderState },
-}
-
-/// What a recorder was doing to its file when an I/O error struck.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum IoAction {
-    CreateDir,
-    CreateTemp,
-    Write,
-    Sync,
-    Rename,
-}
-
-impl fmt::Display for IoAction {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            IoAction::CreateDir => "create the directory",
-            IoAction::CreateTemp => "create its temporary file",
-            IoAction::Write => "write",
-            IoAction::Sync => "sync",
-            IoAction::Rename => "rename its temporary file onto it",
-        })
-    }
-}
-
-/// A [`Recorder`] call.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Call {
-    Begin,
-    Step,
-    Event,
-    Finish,
-}
-
-impl fmt::Display for Call {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Call::Begin => "begin",
-            Call::Step => "record a step",
-            Call::Event => "record an event",
-            Call::Finish => "finish",
-        })
-    }
-}
-
-/// Where a file recorder is in its life cycle.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RecorderState {
-    NotBegun,
-    Open,
-    Finished,
-    /// an error (its message) discarded the recording
-    Aborted(String),
-}
-
-impl fmt::Display for RecorderState {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            RecorderState::NotBegun => f.write_str("begin was not called"),
-            RecorderState::Open => f.write_str("the recording is open"),
-            RecorderState::Finished => f.write_str("the recording is already finished"),
-            RecorderState::Aborted(e) => write!(f, "the recording was aborted by an earlier error ({e})"),
-        }
     }
 }

@@ -25,7 +25,9 @@ use crate::plants::PhysicalUnits;
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {message}")]
 pub struct PlotError {
+    /// the log
     pub path: String,
+    /// what is wrong with it
     pub message: String,
 }
 

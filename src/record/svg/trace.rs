@@ -34,6 +34,7 @@ impl Trace {
         }
     }
 
+    /// The run's description.
     pub fn info(&self) -> &RunInfo {
         &self.info
     }
