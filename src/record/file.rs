@@ -63,7 +63,7 @@ impl Drop for Registered {
 }
 
 /// The process id in an afc temporary file's name `<stem>.<ext>.tmp-<pid>-XXXXXX` (`ext` one
-/// of [`OUTPUT_EXTENSIONS`], `XXXXXX` six letters or digits), or `None` for any other name.
+/// of `mcap`, `svg`, `csv`; `XXXXXX` six letters or digits), or `None` for any other name.
 pub fn temp_file_pid(name: &str) -> Option<u32> {
     let (target, rest) = name.rsplit_once(".tmp-")?;
     let (_, ext) = target.rsplit_once('.')?;

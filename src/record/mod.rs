@@ -1,6 +1,8 @@
 //! Recorders observe a run: the simulation loop hands each one a [`RunInfo`] once, a
-//! [`StepView`] at every control step, and calls `finish` at the end. Recorders never change
-//! the run.
+//! [`StepView`] at every control step, each [`RunEvent`] as it
+//! happens, and calls `finish` at the end. Recorders never change the run. Besides the file
+//! recorders below, the [`EventLog`] (`event_log.rs`) keeps the first few events for the
+//! run's summary; a recorder's errors are [`RecordError`]s (`error.rs`).
 //!
 //! # The file recorders
 //!
