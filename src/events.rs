@@ -1,8 +1,8 @@
 //! Run events: what happened at a time during a run, beyond the per-step numbers — the
 //! scenario's failures starting and ending, each solver fallback, a divergence, an
-//! interruption. The loop hands each to every recorder ([`Recorder::event`]); the MCAP
-//! recorder writes them to `/events` as `foxglove.Log` messages, and [`EventLog`] keeps the
-//! first few (and the counts) for the summary.
+//! interruption. Plain data: the simulation loop hands each event to every recorder (the MCAP
+//! recorder writes them to `/events` as `foxglove.Log` messages, the event log keeps the first
+//! few and the counts for the summary); this module knows nothing of recorders.
 //!
 //! A fallback is reported by the bank in its [`StepStats`](crate::control::StepStats) as a
 //! [`FallbackLog`](crate::control::FallbackLog): a fixed-capacity record of the step's first
@@ -14,38 +14,73 @@
 
 use crate::control::FallbackRecord;
 use crate::divergence::{short, Divergence};
-use crate::record::{RecordError, Recorder, RunInfo, StepView};
 use serde::Serialize;
 
 /// Severity, with the values of `foxglove.LogLevel`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Level {
+    /// detail for debugging
     Debug = 1,
+    /// an expected change (a failure ending, an interruption)
     Info = 2,
+    /// something the bank must compensate or that degraded a step (a failure, a fallback)
     Warning = 3,
+    /// the run cannot go on (a divergence)
     Error = 4,
+    /// the program cannot go on
     Fatal = 5,
 }
 
 /// Something that happened during a run. Borrowed data is valid only during the call.
 #[derive(Debug, Clone, Copy)]
 pub enum RunEvent<'a> {
-    /// failure unit `unit` (0-based) failed at `t`; `actuators` 0-based
-    FailureStart { t: f64, unit: usize, actuators: &'a [usize] },
+    /// failure unit `unit` failed at `t`
+    FailureStart {
+        /// the time, s
+        t: f64,
+        /// the failure unit, 0-based
+        unit: usize,
+        /// its actuators, 0-based
+        actuators: &'a [usize],
+    },
     /// failure unit `unit` recovered at `t`
-    FailureEnd { t: f64, unit: usize, actuators: &'a [usize] },
+    FailureEnd {
+        /// the time, s
+        t: f64,
+        /// the failure unit, 0-based
+        unit: usize,
+        /// its actuators, 0-based
+        actuators: &'a [usize],
+    },
     /// a QP solve of a compensator fell back (clip and re-fix) at the step at `t`
-    Fallback { t: f64, record: FallbackRecord },
+    Fallback {
+        /// the step's time, s
+        t: f64,
+        /// which compensator, and how Clarabel ended
+        record: FallbackRecord,
+    },
     /// `count` further fallbacks at the step at `t`, beyond the ones reported individually
-    FallbacksNotListed { t: f64, count: u32 },
-    /// the run left a bound at `t` and stops
-    Diverged { divergence: &'a Divergence },
+    FallbacksNotListed {
+        /// the step's time, s
+        t: f64,
+        /// the fallbacks not reported one by one
+        count: u32,
+    },
+    /// the run left a bound and stops
+    Diverged {
+        /// what left which bound, and when
+        divergence: &'a Divergence,
+    },
     /// a stop was requested (SIGINT/SIGTERM); the run stops with time `t` reached
-    Interrupted { t: f64 },
+    Interrupted {
+        /// the time reached, s
+        t: f64,
+    },
 }
 
 impl RunEvent<'_> {
+    /// When it happened, s of simulation time.
     pub fn t(&self) -> f64 {
         match *self {
             RunEvent::FailureStart { t, .. }
@@ -57,6 +92,7 @@ impl RunEvent<'_> {
         }
     }
 
+    /// How severe it is.
     pub fn level(&self) -> Level {
         match self {
             RunEvent::FailureStart { .. } | RunEvent::Fallback { .. } | RunEvent::FallbacksNotListed { .. } => Level::Warning,
@@ -109,64 +145,12 @@ impl RunEvent<'_> {
 /// An event as the summary lists it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EventEntry {
+    /// when it happened, s of simulation time
     pub t: f64,
+    /// how severe it is
     pub level: Level,
+    /// its kind ([`RunEvent::kind`])
     pub kind: &'static str,
+    /// its one-line message ([`RunEvent::message`])
     pub message: String,
-}
-
-/// How many events the summary lists.
-pub const SUMMARY_EVENTS: usize = 10;
-/// How many solver fallbacks the summary lists (besides the first events).
-pub const SUMMARY_FALLBACKS: usize = 5;
-
-/// A recorder that keeps the first [`SUMMARY_EVENTS`] events and the first
-/// [`SUMMARY_FALLBACKS`] solver fallbacks, and counts them all by kind.
-/// Its storage is reserved at `begin`, so a run allocates only for the first few events.
-#[derive(Debug, Default)]
-pub struct EventLog {
-    patterns: Vec<String>,
-    pub first: Vec<EventEntry>,
-    pub first_fallbacks: Vec<EventEntry>,
-    pub failures: u64,
-    pub fallbacks: u64,
-    pub total: u64,
-}
-
-impl Recorder for EventLog {
-    fn begin(&mut self, info: &RunInfo) -> Result<(), RecordError> {
-        self.patterns = info.patterns.iter().map(|p| p.name.clone()).collect();
-        self.first = Vec::with_capacity(SUMMARY_EVENTS);
-        self.first_fallbacks = Vec::with_capacity(SUMMARY_FALLBACKS);
-        Ok(())
-    }
-    fn step(&mut self, _: &StepView<'_>) -> Result<(), RecordError> {
-        Ok(())
-    }
-    fn event(&mut self, e: &RunEvent<'_>) -> Result<(), RecordError> {
-        self.total += 1;
-        match e {
-            RunEvent::FailureStart { .. } => self.failures += 1,
-            RunEvent::Fallback { .. } => self.fallbacks += 1,
-            RunEvent::FallbacksNotListed { count, .. } => self.fallbacks += u64::from(*count),
-            _ => {}
-        }
-        let entry = || EventEntry {
-            t: e.t(),
-            level: e.level(),
-            kind: e.kind(),
-            message: e.message(&self.patterns),
-        };
-        let fallback = matches!(e, RunEvent::Fallback { .. } | RunEvent::FallbacksNotListed { .. });
-        if fallback && self.first_fallbacks.len() < SUMMARY_FALLBACKS {
-            self.first_fallbacks.push(entry());
-        }
-        if self.first.len() < SUMMARY_EVENTS {
-            self.first.push(entry());
-        }
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), RecordError> {
-        Ok(())
-    }
 }

@@ -3,8 +3,9 @@
 //! events ([`EventLog`]). Serialized flat: the summary's keys and `status`, `stop`, `events`.
 
 use crate::divergence::Divergence;
-use crate::events::{EventEntry, EventLog};
+use crate::events::EventEntry;
 use crate::metrics::Summary;
+use crate::record::EventLog;
 use crate::sim::SimError;
 use serde::Serialize;
 

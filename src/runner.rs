@@ -18,7 +18,7 @@
 //! domain, a recorder cannot write) is an [`RunError::Failed`].
 
 use crate::control::AllocationMode;
-use crate::events::EventLog;
+use crate::record::EventLog;
 use crate::metrics::Latency;
 use crate::outcome::RunReport;
 use crate::record::csv::CsvRecorder;

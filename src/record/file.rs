@@ -63,7 +63,7 @@ impl Drop for Registered {
 }
 
 /// The process id in an afc temporary file's name `<stem>.<ext>.tmp-<pid>-XXXXXX` (`ext` one
-/// of [`OUTPUT_EXTENSIONS`], `XXXXXX` six letters or digits), or `None` for any other name.
+/// of `mcap`, `svg`, `csv`; `XXXXXX` six letters or digits), or `None` for any other name.
 pub fn temp_file_pid(name: &str) -> Option<u32> {
     let (target, rest) = name.rsplit_once(".tmp-")?;
     let (_, ext) = target.rsplit_once('.')?;
@@ -234,6 +234,15 @@ impl Seek for OutputFile {
     fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
         self.out.seek(pos)
     }
+}
+
+/// Writes `bytes` to `path` atomically (a temporary file next to it, synced and renamed onto
+/// it): a half-written file never appears at `path`. For outputs that are not recorders
+/// (campaign tables, redrawn figures).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
+    let mut f = OutputFile::create(path)?;
+    f.put(bytes)?;
+    f.commit()
 }
 
 #[cfg(test)]
