@@ -120,41 +120,51 @@ fn check_stopped_mcap(path: &Path, steps: u64, max_error: f64) {
     }
 }
 
-/// Starts afc in its own process group (so that the signal reaches it and only it).
-fn spawn(args: &[&str]) -> Child {
-    Command::new(AFC)
+/// Waits until `ready()` holds, failing when afc ends first or after 60 s.
+pub fn wait_until(child: &mut Child, what: &str, mut ready: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("afc ended ({status}) before {what}");
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "not {what} after 60 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Whether `dir` holds `n` temporary files whose total size is at least `bytes`.
+fn temp_files_written(dir: &Path, n: usize, bytes: u64) -> bool {
+    let tmp = temp_files(dir);
+    let size: u64 = tmp.iter().map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len())).sum();
+    tmp.len() >= n && size >= bytes
+}
+
+/// A signalled afc: what it wrote and its process id.
+pub struct Signalled {
+    pub output: Output,
+    pub pid: u32,
+}
+
+/// Starts afc with `args` in its own process group (so that the signals reach it and only
+/// it), waits until `ready()` holds (`what` says what for the failure message), sends
+/// `signals` in order and waits for afc to end.
+pub fn signalled(args: &[&str], what: &str, ready: impl FnMut() -> bool, signals: &[i32]) -> Signalled {
+    let mut child = Command::new(AFC)
         .args(args)
         .process_group(0)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("afc starts")
-}
-
-/// Waits until `dir` holds `n` temporary files whose total size is at least `bytes`.
-fn wait_for_temp_files(dir: &Path, n: usize, bytes: u64, child: &mut Child) {
-    let start = Instant::now();
-    loop {
-        let tmp = temp_files(dir);
-        let size: u64 = tmp.iter().map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len())).sum();
-        if tmp.len() >= n && size >= bytes {
-            return;
-        }
-        if let Some(status) = child.try_wait().unwrap() {
-            panic!("afc ended ({status}) before writing its outputs");
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "no temporary outputs after 60 s: {tmp:?}"
-        );
-        std::thread::sleep(Duration::from_millis(20));
+        .expect("afc starts");
+    wait_until(&mut child, what, ready);
+    let pid = child.id();
+    for &signal in signals {
+        let id = libc::pid_t::try_from(pid).unwrap();
+        // SAFETY: plain kill(2) on our own child
+        assert_eq!(unsafe { libc::kill(id, signal) }, 0, "kill {signal}");
     }
-}
-
-fn kill(child: &Child, signal: i32) {
-    let pid = libc::pid_t::try_from(child.id()).unwrap();
-    // SAFETY: plain kill(2) on our own child
-    assert_eq!(unsafe { libc::kill(pid, signal) }, 0, "kill {signal}");
+    let output = child.wait_with_output().unwrap();
+    Signalled { output, pid }
 }
 
 #[test]
@@ -200,10 +210,13 @@ fn sigterm_stops_both_runs_of_compare() {
     let dir = TempDir::new("sigterm_compare");
     let file = dir.write("long.toml", &long_scenario());
     let out = dir.path("out");
-    let mut child = spawn(&["compare", file.to_str().unwrap(), "--json", "--out", out.to_str().unwrap()]);
-    wait_for_temp_files(&out, 4, 100_000, &mut child);
-    kill(&child, libc::SIGTERM);
-    let o = child.wait_with_output().unwrap();
+    let o = signalled(
+        &["compare", file.to_str().unwrap(), "--json", "--out", out.to_str().unwrap()],
+        "writing its outputs",
+        || temp_files_written(&out, 4, 100_000),
+        &[libc::SIGTERM],
+    )
+    .output;
     let stderr = text(&o.stderr);
     assert_no_panic(&stderr);
     assert_eq!(o.status.code(), Some(130), "stderr:\n{stderr}");
@@ -224,13 +237,15 @@ fn a_second_signal_exits_at_once_and_leaves_no_temporary_file() {
     let dir = TempDir::new("second_signal");
     let file = dir.write("long.toml", &long_scenario());
     let out = dir.path("out");
-    let mut child = spawn(&["compare", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    wait_for_temp_files(&out, 4, 100_000, &mut child);
     // two different signals, so that they are not merged into one pending signal; the second
     // arrives while the first stop is still finishing the outputs
-    kill(&child, libc::SIGINT);
-    kill(&child, libc::SIGTERM);
-    let o = child.wait_with_output().unwrap();
+    let o = signalled(
+        &["compare", file.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        "writing its outputs",
+        || temp_files_written(&out, 4, 100_000),
+        &[libc::SIGINT, libc::SIGTERM],
+    )
+    .output;
     let stderr = text(&o.stderr);
     assert_no_panic(&stderr);
     assert_eq!(o.status.code(), Some(130), "stderr:\n{stderr}");
@@ -276,12 +291,13 @@ fn a_killed_run_leaves_temporary_files_the_next_run_removes_and_complete_chunks_
     let dir = TempDir::new("sigkill");
     let file = dir.write("long.toml", &long_scenario());
     let out = dir.path("out");
-    let mut child = spawn(&["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     // several chunks written (64 KiB uncompressed each, a few KiB compressed)
-    wait_for_temp_files(&out, 2, 150_000, &mut child);
-    kill(&child, libc::SIGKILL);
-    let pid = child.id();
-    let o = child.wait_with_output().unwrap();
+    let Signalled { output: o, pid } = signalled(
+        &["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        "writing its outputs",
+        || temp_files_written(&out, 2, 150_000),
+        &[libc::SIGKILL],
+    );
     assert_eq!(o.status.code(), None, "killed by a signal");
     let left = entries(&out);
     assert_eq!(left.len(), 2, "{left:?}");
