@@ -91,9 +91,10 @@ enum Failure {
 
 impl From<afc::campaign::CampaignError> for Failure {
     fn from(e: afc::campaign::CampaignError) -> Self {
-        match e {
-            afc::campaign::CampaignError::Input(m) => Failure::Input(m),
-            other => Failure::Run(other.to_string()),
+        if e.is_input() {
+            Failure::Input(e.to_string())
+        } else {
+            Failure::Run(e.to_string())
         }
     }
 }

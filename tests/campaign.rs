@@ -382,7 +382,9 @@ fn a_bad_sweep_table_is_located_and_writes_nothing() {
         vec!["sweep", p(&plain), "--samples", "2"],
         vec!["sweep", p(&plain)],
         vec!["sweep", p(&plain), "--samples", "2", "--limit-scale", "0.5:1:2"],
-        vec!["sweep", p(&plain), "--limit-scale", "1:0.5:2"],
+        vec!["sweep", p(&plain), "--limit-scale", "1:1:2"],
+        vec!["sweep", p(&plain), "--limit-scale", "0.5:1:1001"],
+        vec!["sweep", p(&plain), "--limit-scale", "0:1:3"],
     ] {
         let mut args = args.clone();
         args.extend(["--out", p(&out)]);
@@ -435,6 +437,38 @@ fn a_limit_sweep_finds_where_each_allocation_breaks_down() {
     }
     let csv = std::fs::read_to_string(out.join("limits.csv")).unwrap();
     assert_eq!(csv.lines().count(), 7);
+
+    // the same grid asked from the top down: the rows in the order asked, the same runs and
+    // the same breakdown
+    let down = d.join("down");
+    let o = ok(afc(
+        &["sweep", p(&sc), "--limit-scale", "0.9:0.3:3", "--out", p(&down), "--json"],
+        &[],
+    ));
+    let rd: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rd["scales"], serde_json::json!([0.9, 0.6, 0.3]));
+    let key = |p: &Value| (p["allocation"].as_str().unwrap().to_string(), p["scale"].as_f64().unwrap());
+    let order: Vec<(String, f64)> = rd["points"].as_array().unwrap().iter().map(key).collect();
+    let expected: Vec<(String, f64)> = ["fixed", "qp"]
+        .iter()
+        .flat_map(|a| [0.9, 0.6, 0.3].map(|s| (a.to_string(), s)))
+        .collect();
+    assert_eq!(order, expected);
+    for q in rd["points"].as_array().unwrap() {
+        let same = points.iter().find(|p| key(p) == key(q)).unwrap();
+        assert_eq!(same, q, "the run at {:?}", key(q));
+    }
+    assert_eq!(rd["breakdown"], r["breakdown"]);
+    let lines: Vec<String> = std::fs::read_to_string(down.join("limits.csv"))
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(lines[0], csv.lines().next().unwrap());
+    assert!(
+        lines[1].starts_with("0.9,fixed,") && lines[3].starts_with("0.3,fixed,"),
+        "{lines:?}"
+    );
     let svg = std::fs::read_to_string(out.join("limits.svg")).unwrap();
     let doc = roxmltree::Document::parse(&svg).unwrap();
     let series: Vec<&str> = doc.descendants().filter_map(|n| n.attribute("data-series")).collect();

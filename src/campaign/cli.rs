@@ -1,8 +1,12 @@
 //! The `afc sweep` and `afc sweep-merge` commands (the binary parses, these run).
 
+use super::error::CampaignError;
+use super::folder::write_results;
 use super::limit_sweep::{self, ScaleGrid};
+use super::manifest::{Manifest, FORMAT_VERSION};
+use super::plan::Campaign;
 use super::shard::Shard;
-use super::{merge, summary, write_results, Campaign, CampaignError, Manifest, FORMAT_VERSION};
+use super::{merge, summary};
 use crate::control::AllocationMode;
 use crate::progress::Progress;
 use crate::scenario::{Scenario, SolverChoice};
@@ -83,7 +87,7 @@ pub struct MergeArgs {
 
 fn jobs(j: Option<usize>) -> Result<usize, CampaignError> {
     match j {
-        Some(0) => Err(CampaignError::Input("--jobs: expected at least 1".into())),
+        Some(0) => Err(CampaignError::NoJobs),
         Some(j) => Ok(j),
         None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
     }
@@ -104,13 +108,26 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
     let progress = Progress::new(a.quiet);
     if let Some(grid) = a.limit_scale {
         if a.samples.is_some() || a.shard.is_some() {
-            return Err(CampaignError::Input(
-                "--limit-scale runs a grid of limit scales, not draws: drop --samples and --shard".into(),
-            ));
+            return Err(CampaignError::LimitScaleWithDraws);
         }
         let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("limits"));
-        let result = limit_sweep::run(&sc, &grid, a.solver, jobs, &progress)?;
-        limit_sweep::write(&sc, &result, &out)?;
+        let bar = progress.runs(limit_sweep::runs(&grid) as u64, &format!("{} limits", sc.name));
+        let result = limit_sweep::run(
+            &sc,
+            &grid,
+            a.solver,
+            jobs,
+            &|| {
+                if let Some(b) = &bar {
+                    b.inc(1);
+                }
+            },
+            crate::interrupt::flag(),
+        )?;
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        limit_sweep::write(&result, &out)?;
         let mut table = limit_sweep::table(&result);
         table.push_str(&format!(
             "\nwritten: {}\n",
@@ -122,13 +139,11 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
         return Ok(());
     }
     let Some(samples) = a.samples else {
-        return Err(CampaignError::Input(
-            "expected --samples N (variants to draw from [sweep]) or --limit-scale FROM:TO:STEPS".into(),
-        ));
+        return Err(CampaignError::NothingToRun);
     };
     let shard = match a.shard {
         Some(s) => Some(s),
-        None => Shard::from_slurm(|k| std::env::var(k).ok()).map_err(CampaignError::Input)?,
+        None => Shard::from_slurm(|k| std::env::var(k).ok())?,
     };
     let base_out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("sweep"));
     let out = match shard {
@@ -150,11 +165,15 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
     let total = (campaign.draws().len() * campaign.manifest.allocations.len()) as u64;
     let bar = progress.runs(total, &campaign.manifest.scenario);
     let started = std::time::Instant::now();
-    let rows = campaign.run(jobs, &|| {
-        if let Some(b) = &bar {
-            b.inc(1);
-        }
-    })?;
+    let rows = campaign.run(
+        jobs,
+        &|| {
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+        },
+        crate::interrupt::flag(),
+    )?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

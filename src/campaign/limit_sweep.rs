@@ -2,35 +2,41 @@
 //!
 //! The scenario (its own failures, no draws) runs with fixed and with QP allocation, every
 //! actuator limit (lower, upper, rate) multiplied by each of STEPS evenly spaced factors from
-//! FROM to TO. Per allocation and factor: the tracking RMS and peak, whether every segment
-//! settles (as in a campaign, see [`super`]); per allocation the *breakdown*: the smallest
-//! factor from which on (up to TO) every run settles (`settles_down_to`), and the smallest
+//! FROM to TO (ascending or descending; the runs are listed in the order asked). Per
+//! allocation and factor: the tracking RMS and peak, whether every segment settles (as in a
+//! campaign, see [`super::run`]); per allocation the *breakdown*: the smallest factor from
+//! which on (up to the largest) every run settles (`settles_down_to`), and the smallest
 //! factor at which a run settles at all. Written as `limits.csv`, `limits.json` and the figure
 //! `limits.svg` (RMS and peak error against the factor, one line per allocation, filled
 //! markers where every segment settles, a vertical line at each allocation's breakdown).
 
-use super::draw::{scaled_text, Drawn};
-use super::{run_metrics, CampaignError, Row};
+use super::draw::scaled_text;
+use super::error::CampaignError;
+use super::run::{run_metrics, RunError, RunOutcome, RunStatus};
 use crate::control::AllocationMode;
-use crate::progress::Progress;
 use crate::record::svg::{norm_unit, units, with_unit, Axis, Chart, Line, Panel, Rule, Scale, Shade, PALETTE};
 use crate::record::write_atomic;
 use crate::scenario::{self, Overrides, Scenario, SolverChoice};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::str::FromStr;
+use std::sync::atomic::AtomicBool;
 
-/// STEPS evenly spaced factors from FROM to TO.
+/// STEPS evenly spaced factors from FROM to TO (TO may be below FROM).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScaleGrid {
+    /// the first factor
     pub from: f64,
+    /// the last factor
     pub to: f64,
+    /// how many factors, both ends included
     pub steps: usize,
 }
 
 impl ScaleGrid {
+    /// The factors, from FROM to TO.
     pub fn values(&self) -> Vec<f64> {
         if self.steps == 1 {
             return vec![self.from];
@@ -47,10 +53,20 @@ impl ScaleGrid {
     }
 }
 
+/// What is wrong with a `--limit-scale` value.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("expected FROM:TO:STEPS (e.g. 0.2:1.4:13), {why}; got {given:?}")]
+pub struct ScaleGridError {
+    /// what was expected of the value
+    pub why: &'static str,
+    /// the value given
+    pub given: String,
+}
+
 impl FromStr for ScaleGrid {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        let bad = |why: &str| format!("expected FROM:TO:STEPS (e.g. 0.2:1.4:13), {why}; got {s:?}");
+    type Err = ScaleGridError;
+    fn from_str(s: &str) -> Result<Self, ScaleGridError> {
+        let bad = |why: &'static str| ScaleGridError { why, given: s.to_string() };
         let parts: Vec<&str> = s.split(':').collect();
         let [from, to, steps] = parts[..] else {
             return Err(bad("three fields separated by `:`"));
@@ -61,58 +77,76 @@ impl FromStr for ScaleGrid {
         if !(from.is_finite() && to.is_finite() && from > 0.0 && to > 0.0) {
             return Err(bad("FROM and TO positive factors"));
         }
-        if !(1..=1000).contains(&steps) || (steps == 1 && from != to) || (steps > 1 && !(to > from)) {
-            return Err(bad("TO > FROM and STEPS in 2..=1000 (or FROM = TO with STEPS 1)"));
+        if !(1..=1000).contains(&steps) || (steps == 1 && from != to) {
+            return Err(bad("STEPS in 2..=1000 (or FROM = TO with STEPS 1)"));
+        }
+        if steps > 1 && from == to {
+            return Err(bad("FROM and TO different factors when STEPS is above 1"));
         }
         Ok(ScaleGrid { from, to, steps })
     }
 }
 
-/// One run of a limit sweep.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One run of a limit sweep: the factor, the allocation and how the run ended.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Point {
+    /// the factor on every actuator limit
     pub scale: f64,
+    /// the allocation it ran with
     pub allocation: AllocationMode,
-    pub status: String,
-    pub settled: bool,
-    pub segments: usize,
-    pub segments_settled: usize,
-    pub rms: Option<f64>,
-    pub peak: Option<f64>,
-    #[serde(rename = "final")]
-    pub last: Option<f64>,
-    pub worst_tail_ratio: Option<f64>,
-    pub saturation_fraction: Option<f64>,
-    pub limit_fraction: Option<f64>,
-    pub error: Option<String>,
+    /// how the run ended
+    pub outcome: RunOutcome,
 }
 
-impl Point {
-    fn of(row: Row) -> Self {
-        Point {
-            scale: row.limit_scale,
-            allocation: row.allocation,
-            status: row.status,
-            settled: row.settled,
-            segments: row.segments,
-            segments_settled: row.segments_settled,
-            rms: row.rms,
-            peak: row.peak,
-            last: row.last,
-            worst_tail_ratio: row.worst_tail_ratio,
-            saturation_fraction: row.saturation_fraction,
-            limit_fraction: row.limit_fraction,
-            error: row.error,
+/// A point as `limits.json` shows it: the outcome's status, settling, error and saturation
+/// (the solver and force metrics of a campaign row are left out).
+#[derive(Serialize)]
+struct PointJson<'a> {
+    scale: f64,
+    allocation: AllocationMode,
+    status: RunStatus,
+    settled: bool,
+    segments: usize,
+    segments_settled: usize,
+    rms: Option<f64>,
+    peak: Option<f64>,
+    #[serde(rename = "final")]
+    last: Option<f64>,
+    worst_tail_ratio: Option<f64>,
+    saturation_fraction: Option<f64>,
+    limit_fraction: Option<f64>,
+    error: &'a Option<String>,
+}
+
+impl Serialize for Point {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let o = &self.outcome;
+        PointJson {
+            scale: self.scale,
+            allocation: self.allocation,
+            status: o.status,
+            settled: o.settled,
+            segments: o.segments,
+            segments_settled: o.segments_settled,
+            rms: o.rms,
+            peak: o.peak,
+            last: o.last,
+            worst_tail_ratio: o.worst_tail_ratio,
+            saturation_fraction: o.saturation_fraction,
+            limit_fraction: o.limit_fraction,
+            error: &o.error,
         }
+        .serialize(s)
     }
 }
 
 /// Where an allocation breaks down.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Breakdown {
+    /// the allocation
     pub allocation: AllocationMode,
     /// the smallest factor such that the runs at it and at every larger factor of the grid
-    /// settle (`None` when the run at TO does not settle)
+    /// settle (`None` when the run at the largest factor does not settle)
     pub settles_down_to: Option<f64>,
     /// the smallest factor at which the run settles
     pub smallest_settling_scale: Option<f64>,
@@ -120,33 +154,46 @@ pub struct Breakdown {
     pub monotone: bool,
 }
 
+/// A limit sweep's results (`limits.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LimitSweep {
+    /// the scenario's name
     pub scenario: String,
+    /// its plant
     pub system: String,
     /// names of the controlled outputs
     pub outputs: Vec<String>,
-    /// the scenario's own limits (factor 1)
+    /// the scenario's own lower limits (factor 1)
     pub lower: Vec<f64>,
+    /// the scenario's own upper limits (factor 1)
     pub upper: Vec<f64>,
+    /// the factors, in the order asked
     pub scales: Vec<f64>,
-    /// sorted by allocation, then factor
+    /// sorted by allocation, then in the order of `scales`
     pub points: Vec<Point>,
+    /// per allocation
     pub breakdown: Vec<Breakdown>,
 }
 
 const MODES: [AllocationMode; 2] = [AllocationMode::Fixed, AllocationMode::Qp];
 
-/// The breakdown of one allocation's points, sorted by factor.
+/// The number of runs of a sweep over `grid` (every factor with fixed and with QP).
+pub fn runs(grid: &ScaleGrid) -> usize {
+    MODES.len() * grid.steps
+}
+
+/// The breakdown of one allocation's points (in any order of factor).
 pub fn breakdown(allocation: AllocationMode, points: &[&Point]) -> Breakdown {
+    let mut points = points.to_vec();
+    points.sort_by(|a, b| a.scale.total_cmp(&b.scale));
     let mut settles_down_to = None;
     for p in points.iter().rev() {
-        if !p.settled {
+        if !p.outcome.settled {
             break;
         }
         settles_down_to = Some(p.scale);
     }
-    let smallest_settling_scale = points.iter().find(|p| p.settled).map(|p| p.scale);
+    let smallest_settling_scale = points.iter().find(|p| p.outcome.settled).map(|p| p.scale);
     Breakdown {
         allocation,
         settles_down_to,
@@ -155,58 +202,53 @@ pub fn breakdown(allocation: AllocationMode, points: &[&Point]) -> Breakdown {
     }
 }
 
-/// Runs the sweep on `jobs` threads.
+/// Runs the sweep on `jobs` threads; `done` is called after each run, and a set `stop` stops
+/// the runs at their next step.
 pub fn run(
     sc: &Scenario,
     grid: &ScaleGrid,
     solver: Option<SolverChoice>,
     jobs: usize,
-    progress: &Progress,
+    done: &(dyn Fn() + Sync),
+    stop: &AtomicBool,
 ) -> Result<LimitSweep, CampaignError> {
     let limits = &sc.config.limits;
     if !limits.any() {
-        return Err(CampaignError::Input(format!(
-            "{}: no actuator limits to scale; give the scenario a [limits] table",
-            sc.path
-        )));
+        return Err(CampaignError::NoLimits { scenario: sc.path.clone() });
     }
     let scales = grid.values();
     let work: Vec<(AllocationMode, f64)> = MODES.iter().flat_map(|&m| scales.iter().map(move |&s| (m, s))).collect();
-    let bar = progress.runs(work.len() as u64, &format!("{} limits", sc.name));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
         .build()
-        .map_err(|e| CampaignError::Input(format!("cannot start {jobs} worker threads: {e}")))?;
+        .map_err(|source| CampaignError::Threads { jobs, source })?;
     let points: Vec<Point> = pool.install(|| {
         work.par_iter()
             .map(|&(mode, s)| {
                 let text = scaled_text(sc, s, &format!("afc sweep {} --limit-scale: limits × {s}", sc.name));
                 let name = format!("{}-limits{s}", sc.name);
-                let outcome = scenario::parse(&name, &sc.path, &text).map_err(|e| e.to_string()).and_then(|v| {
-                    run_metrics(
-                        &v,
-                        Overrides {
-                            allocation: Some(mode),
-                            solver,
-                        },
-                        &mut [],
-                    )
-                });
-                let drawn = Drawn {
-                    limit_scale: s,
-                    parameters: Vec::new(),
-                    events: Vec::new(),
-                };
-                if let Some(b) = &bar {
-                    b.inc(1);
+                let result = scenario::parse(&name, &sc.path, &text)
+                    .map_err(RunError::InvalidScaled)
+                    .and_then(|v| {
+                        run_metrics(
+                            &v,
+                            Overrides {
+                                allocation: Some(mode),
+                                solver,
+                            },
+                            &mut [],
+                            stop,
+                        )
+                    });
+                done();
+                Point {
+                    scale: s,
+                    allocation: mode,
+                    outcome: RunOutcome::of(result),
                 }
-                Point::of(Row::new(0, mode, &drawn, outcome))
             })
             .collect()
     });
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
     let breakdown = MODES
         .iter()
         .map(|&m| breakdown(m, &points.iter().filter(|p| p.allocation == m).collect::<Vec<_>>()))
@@ -229,34 +271,71 @@ pub fn run(
     })
 }
 
-fn num(v: Option<f64>) -> String {
-    v.map_or_else(String::new, |x| format!("{x:?}"))
+/// A number in its shortest round-trip form.
+fn shortest<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&format_args!("{v:?}"))
 }
 
-/// `limits.csv`: one line per run.
-pub fn csv(r: &LimitSweep) -> String {
-    let mut o = String::from(
-        "scale,allocation,status,settled,segments,segments_settled,rms,peak,final,worst_tail_ratio,saturation_fraction,limit_fraction\n",
-    );
-    for p in &r.points {
-        let _ = writeln!(
-            o,
-            "{:?},{},{},{},{},{},{},{},{},{},{},{}",
-            p.scale,
-            p.allocation.name(),
-            p.status,
-            p.settled,
-            p.segments,
-            p.segments_settled,
-            num(p.rms),
-            num(p.peak),
-            num(p.last),
-            num(p.worst_tail_ratio),
-            num(p.saturation_fraction),
-            num(p.limit_fraction)
-        );
+/// A number in its shortest round-trip form, or an empty field.
+fn shortest_or_empty<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(v) => shortest(v, s),
+        None => s.serialize_none(),
     }
-    o
+}
+
+/// One line of `limits.csv`; the header is its field names.
+#[derive(Serialize)]
+struct CsvLine {
+    #[serde(serialize_with = "shortest")]
+    scale: f64,
+    allocation: AllocationMode,
+    status: RunStatus,
+    settled: bool,
+    segments: usize,
+    segments_settled: usize,
+    #[serde(serialize_with = "shortest_or_empty")]
+    rms: Option<f64>,
+    #[serde(serialize_with = "shortest_or_empty")]
+    peak: Option<f64>,
+    #[serde(rename = "final", serialize_with = "shortest_or_empty")]
+    last: Option<f64>,
+    #[serde(serialize_with = "shortest_or_empty")]
+    worst_tail_ratio: Option<f64>,
+    #[serde(serialize_with = "shortest_or_empty")]
+    saturation_fraction: Option<f64>,
+    #[serde(serialize_with = "shortest_or_empty")]
+    limit_fraction: Option<f64>,
+}
+
+impl CsvLine {
+    fn of(p: &Point) -> Self {
+        let o = &p.outcome;
+        CsvLine {
+            scale: p.scale,
+            allocation: p.allocation,
+            status: o.status,
+            settled: o.settled,
+            segments: o.segments,
+            segments_settled: o.segments_settled,
+            rms: o.rms,
+            peak: o.peak,
+            last: o.last,
+            worst_tail_ratio: o.worst_tail_ratio,
+            saturation_fraction: o.saturation_fraction,
+            limit_fraction: o.limit_fraction,
+        }
+    }
+}
+
+/// `limits.csv`: a header and one line per run.
+pub fn csv(r: &LimitSweep) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // (writing into memory cannot fail)
+    for p in &r.points {
+        w.serialize(CsvLine::of(p)).expect("in memory");
+    }
+    w.into_inner().expect("in memory")
 }
 
 fn limits_text(r: &LimitSweep) -> String {
@@ -269,7 +348,8 @@ fn limits_text(r: &LimitSweep) -> String {
 
 /// The figure: RMS and peak error against the factor.
 pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
-    let (lo, hi) = (r.scales[0], *r.scales.last().expect("at least one scale"));
+    let lo = r.scales.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = r.scales.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let (lo, hi) = if hi > lo { (lo, hi) } else { (lo * 0.9, hi * 1.1) };
     let (out_units, effort_unit) = units(&r.system, &r.outputs);
     let norm_unit = norm_unit(&out_units);
@@ -289,19 +369,20 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
     };
     let mut panels = Vec::new();
     for (what, get) in [
-        ("RMS error", (|p: &Point| p.rms) as fn(&Point) -> Option<f64>),
-        ("peak error", |p: &Point| p.peak),
+        ("RMS error", (|p: &Point| p.outcome.rms) as fn(&Point) -> Option<f64>),
+        ("peak error", |p: &Point| p.outcome.peak),
     ] {
         let mut vlo = f64::INFINITY;
         let mut vhi = f64::NEG_INFINITY;
         let mut lines = Vec::new();
         let mut rules = Vec::new();
         for (k, b) in r.breakdown.iter().enumerate() {
-            let pts: Vec<&Point> = r
+            let mut pts: Vec<&Point> = r
                 .points
                 .iter()
                 .filter(|p| p.allocation == b.allocation && get(p).is_some())
                 .collect();
+            pts.sort_by(|a, b| a.scale.total_cmp(&b.scale));
             for p in &pts {
                 let v = get(p).expect("filtered");
                 vlo = vlo.min(v);
@@ -313,7 +394,7 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
                 color,
                 dash: if k == 0 { None } else { Some("7 4") },
                 points: pts.iter().map(|p| (p.scale, get(p).expect("filtered"))).collect(),
-                markers: Some(pts.iter().map(|p| p.settled).collect()),
+                markers: Some(pts.iter().map(|p| p.outcome.settled).collect()),
             });
             rules.push(Rule {
                 at: b.settles_down_to.unwrap_or(hi),
@@ -346,12 +427,11 @@ pub fn figure(r: &LimitSweep) -> Result<String, (String, f64, f64)> {
 }
 
 /// Writes `limits.csv`, `limits.json` and `limits.svg` into `out`.
-pub fn write(_sc: &Scenario, r: &LimitSweep, out: &Path) -> Result<(), CampaignError> {
-    let svg =
-        figure(r).map_err(|(series, x, v)| CampaignError::Input(format!("limits.svg: cannot draw `{series}` at scale {x}: value {v}")))?;
+pub fn write(r: &LimitSweep, out: &Path) -> Result<(), CampaignError> {
+    let svg = figure(r).map_err(|(series, scale, value)| CampaignError::Figure { series, scale, value })?;
     let mut json = serde_json::to_vec_pretty(r).expect("limit sweep serializes");
     json.push(b'\n');
-    write_atomic(&out.join("limits.csv"), csv(r).as_bytes())?;
+    write_atomic(&out.join("limits.csv"), &csv(r))?;
     write_atomic(&out.join("limits.json"), &json)?;
     write_atomic(&out.join("limits.svg"), svg.as_bytes())?;
     Ok(())
@@ -378,11 +458,11 @@ pub fn table(r: &LimitSweep) -> String {
         let cell = |p: Option<&Point>| match p {
             Some(p) => format!(
                 "{:>12} {:>12} {:>8}",
-                e(p.rms),
-                e(p.peak),
-                if p.status != "ok" {
+                e(p.outcome.rms),
+                e(p.outcome.peak),
+                if p.outcome.status != RunStatus::Ok {
                     "FAILED"
-                } else if p.settled {
+                } else if p.outcome.settled {
                     "yes"
                 } else {
                     "no"
@@ -425,16 +505,40 @@ mod tests {
         assert_eq!(v[8], 1.0);
         assert!(v.windows(2).all(|w| w[0] < w[1]));
         assert_eq!("1:1:1".parse::<ScaleGrid>().unwrap().values(), [1.0]);
-        for bad in ["1:0.5:3", "0:1:3", "0.5:1", "0.5:1:1", "a:1:2", "0.5:1:0"] {
+        for bad in [
+            "0:1:3",
+            "0.5:1",
+            "0.5:1:1",
+            "a:1:2",
+            "0.5:1:0",
+            "0.5:1:1001",
+            "1:1:3",
+            "inf:1:3",
+            "-1:1:3",
+            "1:nan:3",
+        ] {
             assert!(bad.parse::<ScaleGrid>().is_err(), "{bad}");
         }
     }
 
+    #[test]
+    fn a_descending_grid_runs_from_the_larger_factor_down() {
+        let g: ScaleGrid = "1.0:0.6:5".parse().unwrap();
+        let v = g.values();
+        assert_eq!(v.len(), 5);
+        assert_eq!((v[0], v[4]), (1.0, 0.6));
+        assert!(v.windows(2).all(|w| w[0] > w[1]), "{v:?}");
+        let up: ScaleGrid = "0.6:1.0:5".parse().unwrap();
+        let mut back = up.values();
+        back.reverse();
+        for (a, b) in v.iter().zip(&back) {
+            assert!((a - b).abs() < 1e-15, "{v:?} against {back:?}");
+        }
+    }
+
     fn point(scale: f64, settled: bool) -> Point {
-        Point {
-            scale,
-            allocation: AllocationMode::Qp,
-            status: "ok".into(),
+        let outcome = RunOutcome {
+            status: RunStatus::Ok,
             settled,
             segments: 1,
             segments_settled: settled as usize,
@@ -442,9 +546,18 @@ mod tests {
             peak: Some(1.0),
             last: Some(1.0),
             worst_tail_ratio: Some(0.0),
+            max_settling_time_s: None,
             saturation_fraction: Some(0.0),
             limit_fraction: Some(0.0),
+            force_error_rms: Some(0.0),
+            solver_fallbacks: Some(0),
+            estimates_inside_boxes: Some(true),
             error: None,
+        };
+        Point {
+            scale,
+            allocation: AllocationMode::Qp,
+            outcome,
         }
     }
 
@@ -459,6 +572,9 @@ mod tests {
         assert_eq!(b.settles_down_to, Some(0.7));
         assert_eq!(b.smallest_settling_scale, Some(0.5));
         assert!(!b.monotone);
+        let mut down = refs.clone();
+        down.reverse();
+        assert_eq!(breakdown(AllocationMode::Qp, &down), b, "the order of the points does not matter");
         let b = breakdown(AllocationMode::Qp, &refs[1..2]);
         assert_eq!((b.settles_down_to, b.smallest_settling_scale, b.monotone), (None, None, true));
     }

@@ -7,10 +7,40 @@
 use std::fmt;
 use std::str::FromStr;
 
+/// Shard `index` of `count`: the draws `i` with `i mod count = index`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Shard {
+    /// 0-based, below `count`
     pub index: u64,
+    /// how many shards the campaign is split into
     pub count: u64,
+}
+
+/// Why the Slurm array variables do not make a shard.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SlurmShardError {
+    /// a variable that is not a whole number
+    #[error("{name}={value:?} is not a whole number")]
+    NotANumber {
+        /// the variable
+        name: &'static str,
+        /// its value
+        value: String,
+    },
+    /// an array task outside `MIN ..< MIN + COUNT` (an array with a step, or a count of 0)
+    #[error(
+        "SLURM_ARRAY_TASK_ID={id} (min {min}) of SLURM_ARRAY_TASK_COUNT={count} is not a shard; \
+         submit a contiguous array, e.g. --array=0-{}",
+        .count.max(&1) - 1
+    )]
+    NotAShard {
+        /// `SLURM_ARRAY_TASK_ID`
+        id: u64,
+        /// `SLURM_ARRAY_TASK_MIN`
+        min: u64,
+        /// `SLURM_ARRAY_TASK_COUNT`
+        count: u64,
+    },
 }
 
 impl Shard {
@@ -22,11 +52,16 @@ impl Shard {
     /// The shard a Slurm array task is: `SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN` of
     /// `SLURM_ARRAY_TASK_COUNT` (MIN defaults to 0). `None` outside an array job; an error
     /// when the variables are there but do not make a shard (e.g. an array with a step).
-    pub fn from_slurm(var: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>, String> {
+    pub fn from_slurm(var: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>, SlurmShardError> {
         let (Some(id), Some(count)) = (var("SLURM_ARRAY_TASK_ID"), var("SLURM_ARRAY_TASK_COUNT")) else {
             return Ok(None);
         };
-        let num = |name: &str, v: &str| v.trim().parse::<u64>().map_err(|_| format!("{name}={v:?} is not a whole number"));
+        let num = |name: &'static str, v: &str| {
+            v.trim().parse::<u64>().map_err(|_| SlurmShardError::NotANumber {
+                name,
+                value: v.to_string(),
+            })
+        };
         let id = num("SLURM_ARRAY_TASK_ID", &id)?;
         let count = num("SLURM_ARRAY_TASK_COUNT", &count)?;
         let min = match var("SLURM_ARRAY_TASK_MIN") {
@@ -34,11 +69,7 @@ impl Shard {
             None => 0,
         };
         if count == 0 || id < min || id - min >= count {
-            return Err(format!(
-                "SLURM_ARRAY_TASK_ID={id} (min {min}) of SLURM_ARRAY_TASK_COUNT={count} is not a shard; \
-                 submit a contiguous array, e.g. --array=0-{}",
-                count.max(1) - 1
-            ));
+            return Err(SlurmShardError::NotAShard { id, min, count });
         }
         Ok(Some(Shard { index: id - min, count }))
     }

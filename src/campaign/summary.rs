@@ -7,7 +7,9 @@
 //! of the two settle. The worst cases per allocation: failed runs first, then runs that do not
 //! settle, then by RMS error, largest first (ties: lower draw first).
 
-use super::{Manifest, Row};
+use super::manifest::Manifest;
+use super::row::Row;
+use super::run::RunStatus;
 use crate::control::AllocationMode;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -76,7 +78,7 @@ pub struct FixedVsQp {
 pub struct WorstCase {
     pub allocation: AllocationMode,
     pub draw: u64,
-    pub status: String,
+    pub status: RunStatus,
     pub settled: bool,
     pub rms: Option<f64>,
     pub peak: Option<f64>,
@@ -113,16 +115,16 @@ pub fn summarize(m: &Manifest, rows: &[Row]) -> CampaignSummary {
         .iter()
         .map(|&a| {
             let of: Vec<&Row> = rows.iter().filter(|r| r.allocation == a).collect();
-            let ok: Vec<&&Row> = of.iter().filter(|r| r.rms.is_some()).collect();
-            let settled = of.iter().filter(|r| r.settled).count();
+            let ok: Vec<&&Row> = of.iter().filter(|r| r.outcome.rms.is_some()).collect();
+            let settled = of.iter().filter(|r| r.outcome.settled).count();
             AllocationStats {
                 allocation: a,
                 runs: of.len(),
                 failed: of.len() - ok.len(),
                 settled,
                 settled_share: if of.is_empty() { 0.0 } else { settled as f64 / of.len() as f64 },
-                rms: Distribution::of(&ok.iter().filter_map(|r| r.rms).collect::<Vec<_>>()),
-                peak: Distribution::of(&ok.iter().filter_map(|r| r.peak).collect::<Vec<_>>()),
+                rms: Distribution::of(&ok.iter().filter_map(|r| r.outcome.rms).collect::<Vec<_>>()),
+                peak: Distribution::of(&ok.iter().filter_map(|r| r.outcome.peak).collect::<Vec<_>>()),
             }
         })
         .collect();
@@ -145,13 +147,13 @@ pub fn summarize(m: &Manifest, rows: &[Row]) -> CampaignSummary {
             let Some(q) = rows.iter().find(|r| r.draw == f.draw && r.allocation == AllocationMode::Qp) else {
                 continue;
             };
-            match (f.settled, q.settled) {
+            match (f.outcome.settled, q.outcome.settled) {
                 (true, true) => s.both_settle += 1,
                 (true, false) => s.only_fixed_settles += 1,
                 (false, true) => s.only_qp_settles += 1,
                 (false, false) => s.neither_settles += 1,
             }
-            if let (Some(fr), Some(qr), Some(fp), Some(qpk)) = (f.rms, q.rms, f.peak, q.peak) {
+            if let (Some(fr), Some(qr), Some(fp), Some(qpk)) = (f.outcome.rms, q.outcome.rms, f.outcome.peak, q.outcome.peak) {
                 s.draws += 1;
                 s.qp_lower_rms += (qr < fr) as usize;
                 s.fixed_lower_rms += (fr < qr) as usize;
@@ -174,21 +176,26 @@ pub fn summarize(m: &Manifest, rows: &[Row]) -> CampaignSummary {
         let mut of: Vec<&Row> = rows.iter().filter(|r| r.allocation == a).collect();
         // failed first, then not settled, then larger rms; then lower draw
         of.sort_by(|x, y| {
-            let key = |r: &Row| (r.status == "ok", r.settled);
+            let key = |r: &Row| (r.outcome.status == RunStatus::Ok, r.outcome.settled);
             key(x)
                 .cmp(&key(y))
-                .then(y.rms.unwrap_or(f64::INFINITY).total_cmp(&x.rms.unwrap_or(f64::INFINITY)))
+                .then(
+                    y.outcome
+                        .rms
+                        .unwrap_or(f64::INFINITY)
+                        .total_cmp(&x.outcome.rms.unwrap_or(f64::INFINITY)),
+                )
                 .then(x.draw.cmp(&y.draw))
         });
         worst.extend(of.into_iter().take(m.worst).map(|r| WorstCase {
             allocation: a,
             draw: r.draw,
-            status: r.status.clone(),
-            settled: r.settled,
-            rms: r.rms,
-            peak: r.peak,
-            last: r.last,
-            worst_tail_ratio: r.worst_tail_ratio,
+            status: r.outcome.status,
+            settled: r.outcome.settled,
+            rms: r.outcome.rms,
+            peak: r.outcome.peak,
+            last: r.outcome.last,
+            worst_tail_ratio: r.outcome.worst_tail_ratio,
             file: String::new(),
         }));
     }
@@ -264,7 +271,7 @@ pub fn table(s: &CampaignSummary) -> String {
                 "  {:<6} draw {:>5}  {:<7} rms {}  peak {}  tail/peak {}  {}",
                 w.allocation.name(),
                 w.draw,
-                if w.status != "ok" {
+                if w.status != RunStatus::Ok {
                     "FAILED"
                 } else if w.settled {
                     "settles"

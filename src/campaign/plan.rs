@@ -1,0 +1,104 @@
+//! A campaign ready to run: its base scenario, `[sweep]` table and manifest, the draws it
+//! runs (all, or a shard's), the variant each draw makes, and the runs.
+
+use super::draw::{self, Drawn};
+use super::error::CampaignError;
+use super::manifest::Manifest;
+use super::row::{sort_rows, Row};
+use super::run::{run_metrics, RunError, RunOutcome};
+use crate::control::AllocationMode;
+use crate::scenario::{self, sweep::SweepConfig, Overrides, Scenario};
+use rayon::prelude::*;
+use std::sync::atomic::AtomicBool;
+
+/// A campaign ready to run.
+pub struct Campaign {
+    /// the scenario the variants are drawn from
+    pub base: Scenario,
+    /// its `[sweep]` table
+    pub sweep: SweepConfig,
+    /// what defines the rows
+    pub manifest: Manifest,
+}
+
+impl Campaign {
+    /// Checks that the scenario has a `[sweep]` table and the options make sense.
+    pub fn new(base: Scenario, manifest: Manifest) -> Result<Self, CampaignError> {
+        let Some(sweep) = base.config.sweep.clone() else {
+            return Err(CampaignError::NoSweepTable {
+                scenario: base.path.clone(),
+            });
+        };
+        if manifest.samples == 0 {
+            return Err(CampaignError::NoSamples);
+        }
+        if manifest.allocations.is_empty() {
+            return Err(CampaignError::NoAllocations);
+        }
+        Ok(Campaign { base, sweep, manifest })
+    }
+
+    /// The draws this campaign (or shard) runs.
+    pub fn draws(&self) -> Vec<u64> {
+        (0..self.manifest.samples)
+            .filter(|&i| self.manifest.shard.is_none_or(|s| s.has(i)))
+            .collect()
+    }
+
+    /// What draw `i` chose.
+    pub fn drawn(&self, i: u64) -> Drawn {
+        draw::draw(&self.sweep, self.base.config.timing.duration, self.manifest.seed, i)
+    }
+
+    fn note(&self, i: u64) -> String {
+        format!("afc sweep {}: seed {}, draw {i}", self.manifest.scenario, self.manifest.seed)
+    }
+
+    /// The scenario file of draw `i` (with `[allocation] mode` set when `mode` is given).
+    pub fn variant_text(&self, i: u64, drawn: &Drawn, mode: Option<AllocationMode>) -> String {
+        draw::variant_text(&self.base, drawn, mode, &self.note(i))
+    }
+
+    /// Runs draw `i` with `mode` (stopping at the next step once `stop` is set).
+    fn run_one(&self, i: u64, mode: AllocationMode, stop: &AtomicBool) -> Row {
+        let drawn = self.drawn(i);
+        let text = self.variant_text(i, &drawn, None);
+        let name = format!("{}-draw{i}", self.base.name);
+        let result = scenario::parse(&name, &format!("{name}.toml"), &text)
+            .map_err(RunError::InvalidVariant)
+            .and_then(|sc| {
+                let ov = Overrides {
+                    allocation: Some(mode),
+                    solver: self.manifest.solver,
+                };
+                run_metrics(&sc, ov, &mut [], stop)
+            });
+        Row::new(i, mode, &drawn, RunOutcome::of(result))
+    }
+
+    /// Runs every (draw, allocation) of this campaign on `jobs` threads; `done` is called
+    /// after each run, and a set `stop` stops the runs at their next step. Rows come back
+    /// sorted by draw, then allocation.
+    pub fn run(&self, jobs: usize, done: &(dyn Fn() + Sync), stop: &AtomicBool) -> Result<Vec<Row>, CampaignError> {
+        let work: Vec<(u64, AllocationMode)> = self
+            .draws()
+            .into_iter()
+            .flat_map(|i| self.manifest.allocations.iter().map(move |&m| (i, m)))
+            .collect();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(jobs.max(1))
+            .build()
+            .map_err(|source| CampaignError::Threads { jobs, source })?;
+        let mut rows: Vec<Row> = pool.install(|| {
+            work.par_iter()
+                .map(|&(i, m)| {
+                    let row = self.run_one(i, m, stop);
+                    done();
+                    row
+                })
+                .collect()
+        });
+        sort_rows(&mut rows);
+        Ok(rows)
+    }
+}

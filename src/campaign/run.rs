@@ -1,0 +1,180 @@
+//! One run of a campaign or a limit sweep and the record of how it ended.
+//!
+//! A campaign row ([`super::row::Row`]) and a limit-sweep point
+//! ([`super::limit_sweep::Point`]) say the same things about their run: its
+//! [`RunStatus`], whether every segment settles, the tracking error and the saturation. Both
+//! hold one [`RunOutcome`], filled in one place ([`RunOutcome::of`]) from the run's metrics
+//! summary or from why it stopped.
+//!
+//! A segment *settles* when its `settling_time_s` is not null and at most 90 % of the
+//! segment's length: the error is inside its band (5 % of the segment's peak, or 1e-3) over at
+//! least the segment's last 10 %. A run settles when every segment does.
+
+use crate::control::AllocationMode;
+use crate::metrics::{Segment, Summary};
+use crate::record::Recorder;
+use crate::scenario::{Overrides, Scenario, ScenarioError};
+use crate::sim::SimError;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::AtomicBool;
+
+/// How a run of a campaign ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    /// the run reached its end
+    Ok,
+    /// the run itself failed: it diverged, the plant refused its state, or the variant does
+    /// not build (`error` says why)
+    Failed,
+}
+
+impl RunStatus {
+    /// The word in `runs.csv` and `runs.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStatus::Ok => "ok",
+            RunStatus::Failed => "failed",
+        }
+    }
+}
+
+/// Why a run produced no summary.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// the text of a drawn variant is not a valid scenario
+    #[error("drawn variant is not a valid scenario: {0}")]
+    InvalidVariant(ScenarioError),
+    /// the scenario with its limits scaled is not a valid scenario
+    #[error(transparent)]
+    InvalidScaled(ScenarioError),
+    /// the scenario does not build (its plant, its bank)
+    #[error(transparent)]
+    Build(ScenarioError),
+    /// the simulation stopped before its end
+    #[error("{path} ({mode}): {source}")]
+    Stopped {
+        /// the scenario's path
+        path: String,
+        /// the allocation it ran with
+        mode: AllocationMode,
+        /// why it stopped
+        source: SimError,
+    },
+}
+
+/// How one run ended: its status and summary metrics (`None` where the run has none).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutcome {
+    /// `ok`, or `failed` (the run stopped: `error` says why)
+    pub status: RunStatus,
+    /// every segment settles (false for a failed run)
+    pub settled: bool,
+    /// segments of the run (between failure events)
+    pub segments: usize,
+    /// segments that settle
+    pub segments_settled: usize,
+    /// RMS of the tracking error norm over the run
+    pub rms: Option<f64>,
+    /// peak of the tracking error norm
+    pub peak: Option<f64>,
+    /// the tracking error norm at the last step
+    #[serde(rename = "final")]
+    pub last: Option<f64>,
+    /// the largest over segments of (peak over the segment's last 10 %) / (segment peak)
+    pub worst_tail_ratio: Option<f64>,
+    /// the longest settling time over segments (null when a segment does not settle)
+    pub max_settling_time_s: Option<f64>,
+    /// share of steps at which the plant clipped a healthy command
+    pub saturation_fraction: Option<f64>,
+    /// share of steps with a healthy actuator at a limit
+    pub limit_fraction: Option<f64>,
+    /// RMS of the generalized force lost to clipping
+    pub force_error_rms: Option<f64>,
+    /// QP solves that fell back
+    pub solver_fallbacks: Option<u64>,
+    /// every estimate stayed in its box
+    pub estimates_inside_boxes: Option<bool>,
+    /// why a run that did not reach its end stopped
+    pub error: Option<String>,
+}
+
+/// Whether a segment of a summary settles (see the [module docs](self)).
+pub fn segment_settles(g: &Segment) -> bool {
+    g.settling_time_s.is_some_and(|t| t <= 0.9 * (g.end_s - g.start_s))
+}
+
+impl RunOutcome {
+    /// The outcome of a run that returned `result`.
+    pub fn of(result: Result<Summary, RunError>) -> Self {
+        let mut o = RunOutcome {
+            status: RunStatus::Ok,
+            settled: false,
+            segments: 0,
+            segments_settled: 0,
+            rms: None,
+            peak: None,
+            last: None,
+            worst_tail_ratio: None,
+            max_settling_time_s: None,
+            saturation_fraction: None,
+            limit_fraction: None,
+            force_error_rms: None,
+            solver_fallbacks: None,
+            estimates_inside_boxes: None,
+            error: None,
+        };
+        match result {
+            Err(e) => {
+                o.status = RunStatus::Failed;
+                o.error = Some(e.to_string());
+            }
+            Ok(s) => {
+                o.segments = s.segments.len();
+                o.segments_settled = s.segments.iter().filter(|g| segment_settles(g)).count();
+                o.settled = o.segments_settled == o.segments;
+                o.rms = Some(s.tracking.rms);
+                o.peak = Some(s.tracking.peak);
+                o.last = Some(s.tracking.last);
+                o.worst_tail_ratio = Some(
+                    s.segments
+                        .iter()
+                        .map(|g| if g.peak > 0.0 { g.tail_peak / g.peak } else { 0.0 })
+                        .fold(0.0, f64::max),
+                );
+                o.max_settling_time_s = s
+                    .segments
+                    .iter()
+                    .map(|g| g.settling_time_s)
+                    .try_fold(0.0f64, |acc, t| t.map(|t| acc.max(t)));
+                o.saturation_fraction = Some(s.saturation_fraction);
+                o.limit_fraction = Some(s.limit_fraction);
+                o.force_error_rms = Some(s.force_error_rms);
+                o.solver_fallbacks = Some(s.solver_fallbacks);
+                o.estimates_inside_boxes = Some(s.estimates_inside_boxes);
+            }
+        }
+        o
+    }
+}
+
+/// Runs one configuration of a scenario with the metrics recorder (plus `extra` observers)
+/// until its end or until `stop` is set, and returns its summary, or why it stopped.
+pub fn run_metrics(sc: &Scenario, ov: Overrides, extra: &mut [&mut dyn Recorder], stop: &AtomicBool) -> Result<Summary, RunError> {
+    let mut built = sc.build(ov).map_err(RunError::Build)?;
+    let outcome = {
+        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics];
+        for r in extra.iter_mut() {
+            recorders.push(&mut **r);
+        }
+        built.simulation.run_until(&built.info, &mut recorders, stop)
+    }
+    .map_err(|source| RunError::Stopped {
+        path: sc.path.clone(),
+        mode: sc.mode(ov),
+        source,
+    })?;
+    let mut s = built.metrics.summary(built.patterns_left_out.clone());
+    s.wall_time_s = outcome.wall_time_s;
+    Ok(s)
+}
