@@ -310,8 +310,7 @@ fn compare(args: RunArgs) -> Result<Status, Failure> {
 
 fn sweep(args: afc::campaign::cli::SweepArgs) -> Result<Status, Failure> {
     let sc = load(&args.scenario)?;
-    afc::campaign::cli::sweep(sc, args)?;
-    Ok(Status::Completed)
+    Ok(afc::campaign::cli::sweep(sc, args)?)
 }
 
 /// `afc plot`: the run's figure, redrawn from its log.

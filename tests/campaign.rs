@@ -1,9 +1,12 @@
 //! `afc sweep`, `afc sweep-merge`, `afc plot` and `compare.svg`, run as separate processes on
 //! short scenarios: determinism across `--jobs`, shards merged equal to the unsharded run,
+//! campaigns stopped by a signal (statuses, counts, exit 130) and resumed to the same bytes,
+//! stopped shards refused by the merge,
 //! worst cases that rerun to the same numbers, the documented CSV columns, located errors in
 //! `[sweep]`, the limit sweep's breakdown, the compare figure, the figure redrawn from a log,
 //! and the Foxglove layout against a real log.
 
+use crate::hardening::signalled;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -597,4 +600,263 @@ fn the_foxglove_layout_names_topics_and_fields_that_a_log_has() {
         let v = follow(msg, field).unwrap_or_else(|| panic!("{path}: no field `{field}` in {topic}: {msg}"));
         assert!(v.is_number() || v.is_boolean(), "{path}: not a number to plot: {v}");
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// Stopping, resuming, merging what was stopped
+
+/// Lines in a file (0 when it is not there).
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path).map_or(0, |t| t.lines().count())
+}
+
+/// Files of `dir` (recursively) whose name marks a temporary file.
+fn temp_files(dir: &Path) -> Vec<String> {
+    tree(dir).into_keys().filter(|n| n.contains(".tmp-")).collect()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A campaign of 8 draws × 2 allocations whose runs last long enough (30 s of simulated time
+/// each) to be stopped in the middle.
+fn stoppable(d: &Dir) -> PathBuf {
+    d.write("camp.toml", &short(30.0, SWEEP))
+}
+
+fn campaign_args<'a>(sc: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![
+        "sweep",
+        p(sc),
+        "--samples",
+        "8",
+        "--seed",
+        "4",
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        p(out),
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
+#[test]
+fn a_stopped_campaign_says_so_and_the_same_command_resumes_it_to_the_same_bytes() {
+    let d = Dir::new();
+    let sc = stoppable(&d);
+    let whole = d.join("whole");
+    ok(afc(&campaign_args(&sc, &whole, &[]), &[]));
+    assert!(!whole.join("journal.jsonl").exists(), "a complete campaign keeps no journal");
+    let summary: Value = serde_json::from_slice(&std::fs::read(whole.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(summary["counts"]["not_started"], 0);
+
+    let cut = d.join("cut");
+    let journal = cut.join("journal.jsonl");
+    let o = signalled(
+        &campaign_args(&sc, &cut, &["--json"]),
+        "a run completed",
+        || lines(&journal) >= 1,
+        &[libc::SIGTERM],
+    )
+    .output;
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("run the same command again to resume"), "{err}");
+    // summary.json (also on stdout) says interrupted, with the counts
+    let s: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        s,
+        serde_json::from_slice::<Value>(&std::fs::read(cut.join("summary.json")).unwrap()).unwrap()
+    );
+    assert_eq!(s["status"], "interrupted");
+    let c = &s["counts"];
+    let n = |k: &str| c[k].as_u64().unwrap() as usize;
+    assert_eq!(n("runs"), 16);
+    assert_eq!(n("done") + n("failed") + n("interrupted") + n("not_started"), 16, "{c}");
+    assert!(n("done") + n("failed") >= 1, "{c}");
+    assert!(n("interrupted") + n("not_started") >= 1, "stopped before the end: {c}");
+    // a row per run that started; interrupted rows have no metrics
+    let rows: Vec<Value> = serde_json::from_slice(&std::fs::read(cut.join("runs.json")).unwrap()).unwrap();
+    assert_eq!(rows.len(), 16 - n("not_started"));
+    assert_eq!(s["runs"].as_u64().unwrap() as usize, rows.len());
+    let status = |want: &str| rows.iter().filter(|r| r["status"] == want).count();
+    assert_eq!(
+        (status("ok"), status("failed"), status("interrupted")),
+        (n("done"), n("failed"), n("interrupted"))
+    );
+    for r in rows.iter().filter(|r| r["status"] == "interrupted") {
+        assert!(r["rms"].is_null() && !r["settled"].as_bool().unwrap(), "{r}");
+        assert!(r["error"].as_str().unwrap().contains("interrupted at t = "), "{r}");
+    }
+    let (header, csv_rows) = read_csv(&cut.join("runs.csv"));
+    let col = header.iter().position(|h| h == "status").unwrap();
+    assert_eq!(csv_rows.len(), rows.len());
+    assert!(csv_rows.iter().all(|r| ["ok", "failed", "interrupted"].contains(&r[col].as_str())));
+    // statistics and worst cases of the completed runs only
+    let per_allocation: u64 = s["allocations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["runs"].as_u64().unwrap())
+        .sum();
+    assert_eq!(per_allocation as usize, n("done") + n("failed"));
+    for w in s["worst"].as_array().unwrap() {
+        assert_ne!(w["status"], "interrupted", "{w}");
+        let row = rows
+            .iter()
+            .find(|r| r["draw"] == w["draw"] && r["allocation"] == w["allocation"])
+            .unwrap();
+        assert_ne!(row["status"], "interrupted");
+    }
+    // every completed run is in the journal; no temporary file is left
+    assert_eq!(lines(&journal), n("done") + n("failed"));
+    assert_eq!(temp_files(&cut), Vec::<String>::new());
+
+    // a folder of another campaign is refused and left as it is
+    let before = tree(&cut);
+    let mut other = campaign_args(&sc, &cut, &[]);
+    let seed = other.iter().position(|a| *a == "--seed").unwrap() + 1;
+    other[seed] = "5";
+    let o = afc(&other, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("holds another campaign") && err.contains("seed 4 there, 5 asked"),
+        "{err}"
+    );
+    let text = short(30.0, &SWEEP.replace("m_p = [8.0, 12.0]", "m_p = [8.0, 11.0]"));
+    std::fs::create_dir(d.join("edited")).unwrap();
+    let edited = d.write("edited/camp.toml", &text);
+    let o = afc(&campaign_args(&edited, &cut, &[]), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("the scenario's text differs"), "{}", stderr(&o));
+    assert!(tree(&cut) == before, "the folder is unchanged");
+
+    // the same command again runs what is left: the files of the campaign that ran through
+    let o = ok(afc(&campaign_args(&sc, &cut, &[]), &[]));
+    let err = stderr(&o);
+    assert!(err.contains(&format!("{} completed runs kept", n("done") + n("failed"))), "{err}");
+    assert_same_tree(&whole, &cut);
+    // and once more: nothing left to run, the same files
+    let o = ok(afc(&campaign_args(&sc, &cut, &[]), &[]));
+    assert!(stderr(&o).contains("16 completed runs kept, 0 to run"));
+    assert_same_tree(&whole, &cut);
+}
+
+#[test]
+fn a_shard_stopped_at_once_is_refused_by_merge_until_it_is_resumed() {
+    let d = Dir::new();
+    let sc = stoppable(&d);
+    let whole = d.join("whole");
+    ok(afc(&campaign_args(&sc, &whole, &[]), &[]));
+    let shards = d.join("shards");
+    ok(afc(&campaign_args(&sc, &shards, &["--shard", "1/2"]), &[]));
+    // shard 0: a second signal while the first stop finishes exits at once
+    let journal = shards.join("shard-0-of-2/journal.jsonl");
+    let o = signalled(
+        &campaign_args(&sc, &shards, &["--shard", "0/2"]),
+        "a run completed",
+        || lines(&journal) >= 1,
+        &[libc::SIGINT, libc::SIGTERM],
+    )
+    .output;
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("exiting at once"), "{err}");
+    assert_eq!(temp_files(&shards), Vec::<String>::new());
+    let done = lines(&journal);
+    assert!((1..8).contains(&done), "{done} runs in the journal");
+
+    // the merge refuses the stopped shard, named with what it lacks, and writes nothing
+    let merged = d.join("merged");
+    for given in [
+        vec![p(&shards)],
+        vec![p(&shards.join("shard-0-of-2")), p(&shards.join("shard-1-of-2"))],
+    ] {
+        let mut args = vec!["sweep-merge"];
+        args.extend(given);
+        args.extend(["--out", p(&merged)]);
+        let o = afc(&args, &[]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("shard-0-of-2: incomplete shard"), "{err}");
+        assert!(err.contains("of its 4 draws lack a completed run"), "{err}");
+        assert!(!merged.exists());
+    }
+
+    // resumed from its journal, it merges (given as the folder of the shards) into the
+    // campaign that ran unsharded
+    let o = ok(afc(&campaign_args(&sc, &shards, &["--shard", "0/2"]), &[]));
+    assert!(stderr(&o).contains(&format!("{done} completed runs kept")), "{}", stderr(&o));
+    assert!(!journal.exists());
+    let o = ok(afc(&["sweep-merge", p(&shards), "--out", p(&merged)], &[]));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("merged 2 shard folders"));
+    assert_same_tree(&whole, &merged);
+    // a folder with neither a campaign nor shards in it
+    let o = afc(&["sweep-merge", p(&d.join("whole/worst")), "--out", p(&d.join("none"))], &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("no campaign.json and no shard-I-of-N folders"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn a_stopped_limit_sweep_says_so_and_exits_130() {
+    let d = Dir::new();
+    let full = short(60.0, "");
+    let sc = d.write("lim.toml", &full);
+    let out = d.join("lim");
+    let started = std::time::Instant::now();
+    let o = signalled(
+        &[
+            "sweep",
+            p(&sc),
+            "--limit-scale",
+            "1.2:0.5:8",
+            "--jobs",
+            "2",
+            "--json",
+            "--out",
+            p(&out),
+        ],
+        "runs started",
+        || started.elapsed() > std::time::Duration::from_millis(400),
+        &[libc::SIGTERM],
+    )
+    .output;
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        r,
+        serde_json::from_slice::<Value>(&std::fs::read(out.join("limits.json")).unwrap()).unwrap()
+    );
+    assert_eq!(r["status"], "interrupted");
+    let c = &r["counts"];
+    let n = |k: &str| c[k].as_u64().unwrap() as usize;
+    assert_eq!(n("runs"), 16);
+    assert!(n("interrupted") + n("not_started") >= 1, "{c}");
+    let points = r["points"].as_array().unwrap();
+    assert_eq!(points.len(), 16 - n("not_started"));
+    for q in points.iter().filter(|q| q["status"] == "interrupted") {
+        assert!(q["rms"].is_null() && !q["settled"].as_bool().unwrap(), "{q}");
+    }
+    assert!(err.contains("status: interrupted"), "{err}");
+    if n("interrupted") > 0 {
+        assert!(err.contains("INTERRUPTED"), "{err}");
+    }
+    let csv = std::fs::read_to_string(out.join("limits.csv")).unwrap();
+    assert_eq!(csv.lines().count(), points.len() + 1);
+    assert!(csv.starts_with("scale,allocation,status,"));
+    assert!(std::fs::read_to_string(out.join("limits.svg"))
+        .unwrap()
+        .trim_end()
+        .ends_with("</svg>"));
 }

@@ -151,6 +151,9 @@ pub struct Signalled {
 pub fn signalled(args: &[&str], what: &str, ready: impl FnMut() -> bool, signals: &[i32]) -> Signalled {
     let mut child = Command::new(AFC)
         .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("SLURM_ARRAY_TASK_COUNT")
+        .env_remove("SLURM_ARRAY_TASK_MIN")
         .process_group(0)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

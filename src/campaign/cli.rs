@@ -1,13 +1,17 @@
-//! The `afc sweep` and `afc sweep-merge` commands (the binary parses, these run).
+//! The `afc sweep` and `afc sweep-merge` commands: the options, and what is printed. The
+//! work is in the library modules, which take the stop flag as a parameter; this is the one
+//! place that hands them the process-wide flag ([`crate::interrupt::flag`]).
 
 use super::error::CampaignError;
-use super::folder::write_results;
+use super::execute::Execution;
 use super::limit_sweep::{self, ScaleGrid};
 use super::manifest::{Manifest, FORMAT_VERSION};
 use super::plan::Campaign;
+use super::run::SweepStatus;
 use super::shard::Shard;
 use super::{merge, summary};
 use crate::control::AllocationMode;
+use crate::outcome::Status;
 use crate::progress::Progress;
 use crate::scenario::{Scenario, SolverChoice};
 use std::path::PathBuf;
@@ -74,7 +78,8 @@ pub struct SweepArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct MergeArgs {
-    /// shard folders written by `afc sweep --shard` (or a Slurm array)
+    /// shard folders written by `afc sweep --shard` (or a Slurm array), or the folder that
+    /// holds the shard-I-of-N folders
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
     /// folder of the merged campaign
@@ -102,8 +107,16 @@ fn print<T: serde::Serialize>(json: bool, table: &str, value: &T) {
     }
 }
 
-/// `afc sweep`.
-pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
+/// The exit status of a campaign or limit sweep that ended so.
+fn status(s: SweepStatus) -> Status {
+    match s {
+        SweepStatus::Completed => Status::Completed,
+        SweepStatus::Interrupted => Status::Interrupted,
+    }
+}
+
+/// `afc sweep`: the campaign or limit sweep, and how it ended (interrupted: exit code 130).
+pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<Status, CampaignError> {
     let jobs = jobs(a.jobs)?;
     let progress = Progress::new(a.quiet);
     if let Some(grid) = a.limit_scale {
@@ -136,7 +149,10 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
                 .join(", ")
         ));
         print(a.json, &table, &result);
-        return Ok(());
+        if result.status == SweepStatus::Interrupted {
+            eprintln!("{}; run the same command again to run the whole sweep", result.counts.line());
+        }
+        return Ok(status(result.status));
     }
     let Some(samples) = a.samples else {
         return Err(CampaignError::NothingToRun);
@@ -162,10 +178,15 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
         shard,
     };
     let campaign = Campaign::new(sc, manifest)?;
-    let total = (campaign.draws().len() * campaign.manifest.allocations.len()) as u64;
-    let bar = progress.runs(total, &campaign.manifest.scenario);
+    let execution = Execution::open(&campaign, &out)?;
+    let kept = execution.kept();
+    let left = execution.left();
+    if kept > 0 {
+        eprintln!("resuming {}: {kept} completed runs kept, {left} to run", out.display());
+    }
+    let bar = progress.runs(left as u64, &campaign.manifest.scenario);
     let started = std::time::Instant::now();
-    let rows = campaign.run(
+    let s = execution.run(
         jobs,
         &|| {
             if let Some(b) = &bar {
@@ -178,23 +199,33 @@ pub fn sweep(sc: Scenario, a: SweepArgs) -> Result<(), CampaignError> {
         b.finish_and_clear();
     }
     let wall = started.elapsed().as_secs_f64();
-    let s = write_results(&campaign, &rows, &out)?;
+    let ran = s.runs - kept;
     let mut table = summary::table(&s);
     table.push_str(&format!(
-        "\n{} runs on {jobs} thread{} in {wall:.1} s; written: {}/{{campaign.json, runs.csv, runs.json, summary.json, worst/}}\n",
-        rows.len(),
+        "\n{ran} runs on {jobs} thread{} in {wall:.1} s{}; written: {}/{{campaign.json, runs.csv, runs.json, summary.json, worst/}}\n",
         if jobs == 1 { "" } else { "s" },
+        if kept > 0 {
+            format!(" ({kept} kept from the folder)")
+        } else {
+            String::new()
+        },
         out.display()
     ));
     print(a.json, &table, &s);
-    Ok(())
+    if s.status == SweepStatus::Interrupted {
+        eprintln!(
+            "{}; the folder keeps the completed runs: run the same command again to resume",
+            s.counts.line()
+        );
+    }
+    Ok(status(s.status))
 }
 
 /// `afc sweep-merge`.
 pub fn sweep_merge(a: MergeArgs) -> Result<(), CampaignError> {
-    let s = merge::merge(&a.dirs, &a.out)?;
+    let (s, shards) = merge::merge(&a.dirs, &a.out)?;
     let mut table = summary::table(&s);
-    table.push_str(&format!("\nmerged {} shard folders into {}\n", a.dirs.len(), a.out.display()));
+    table.push_str(&format!("\nmerged {shards} shard folders into {}\n", a.out.display()));
     print(a.json, &table, &s);
     Ok(())
 }

@@ -1,10 +1,12 @@
 //! Why a campaign, a limit sweep or a merge could not be run or written.
 //!
-//! Every variant but [`CampaignError::Record`] is bad input (exit code 2): the scenario, the
-//! options, or the folders given. Each message names what was wrong (the file, the option,
+//! Every variant but [`CampaignError::Record`] and [`CampaignError::Journal`] (an output that
+//! cannot be written: exit code 1) is bad input (exit code 2): the scenario, the options, or
+//! the folders given. Each message names what was wrong (the file, the option,
 //! the shard folder) and what was expected.
 
 use super::shard::{Shard, SlurmShardError};
+use crate::control::AllocationMode;
 use crate::record::RecordError;
 use crate::scenario::ScenarioError;
 use std::path::PathBuf;
@@ -117,25 +119,46 @@ pub enum CampaignError {
         /// the shard both hold
         shard: Shard,
     },
-    /// a shard's rows include a draw of another shard
-    #[error("{}: draw {draw} is not one of shard {shard}", .dir.display())]
-    ForeignDraw {
-        /// the shard folder
+    /// a folder given to merge that is neither a campaign folder nor holds shard folders
+    #[error("{}: no campaign.json and no shard-I-of-N folders in it; pass shard folders or the folder that holds them", .dir.display())]
+    NoCampaign {
+        /// the folder
         dir: PathBuf,
-        /// the draw
-        draw: u64,
-        /// the folder's shard
-        shard: Shard,
     },
-    /// a shard's rows are not the runs of its draws
-    #[error("{}: {rows} rows, expected {expected} (the shard is incomplete or was changed)", .dir.display())]
-    RowCount {
+    /// a shard that was interrupted or has not finished
+    #[error(
+        "{}: incomplete shard: {lacking} of its {draws} draws lack a completed run (it was interrupted or is still running); \
+         run its `afc sweep` command again to resume it, then merge",
+        .dir.display()
+    )]
+    Incomplete {
         /// the shard folder
         dir: PathBuf,
-        /// rows found
-        rows: usize,
-        /// rows of the shard's draws
-        expected: usize,
+        /// draws with a run not completed
+        lacking: usize,
+        /// the shard's draws
+        draws: usize,
+    },
+    /// an output folder that holds another campaign
+    #[error(
+        "{}: holds another campaign ({what}); resuming would mix the two: give another --out, or remove the folder to start over",
+        .dir.display()
+    )]
+    OtherCampaign {
+        /// the folder
+        dir: PathBuf,
+        /// what differs
+        what: String,
+    },
+    /// a row in a campaign folder that its campaign does not run (the folder was changed)
+    #[error("{}: a row of draw {draw} with {allocation}, which this campaign does not run (the folder was changed)", .dir.display())]
+    StrayRow {
+        /// the folder
+        dir: PathBuf,
+        /// the row's draw
+        draw: u64,
+        /// the row's allocation
+        allocation: AllocationMode,
     },
     /// shards missing from a merge
     #[error("missing shard(s) {} of {count}; pass every shard folder", join(.missing))]
@@ -151,6 +174,26 @@ pub enum CampaignError {
     /// the scenario text stored in the shards no longer validates
     #[error("the shards' scenario no longer validates: {0}")]
     StoredScenario(ScenarioError),
+    /// the journal of completed runs cannot be read or written
+    #[error("{}: cannot {action}: {source}", .path.display())]
+    Journal {
+        /// the journal
+        path: PathBuf,
+        /// what was being done
+        action: &'static str,
+        /// why it failed
+        source: std::io::Error,
+    },
+    /// a line of the journal that is not a row (the folder was changed)
+    #[error("{}:{line}: not a row of this campaign: {source}", .path.display())]
+    JournalLine {
+        /// the journal
+        path: PathBuf,
+        /// the line, 1-based
+        line: usize,
+        /// where the JSON does not fit
+        source: serde_json::Error,
+    },
     /// an output could not be written
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -163,6 +206,6 @@ fn join(v: &[u64]) -> String {
 impl CampaignError {
     /// Whether this is bad input (exit code 2) rather than an output that failed (exit 1).
     pub fn is_input(&self) -> bool {
-        !matches!(self, CampaignError::Record(_))
+        !matches!(self, CampaignError::Record(_) | CampaignError::Journal { .. })
     }
 }

@@ -9,10 +9,15 @@
 //! factor at which a run settles at all. Written as `limits.csv`, `limits.json` and the figure
 //! `limits.svg` (RMS and peak error against the factor, one line per allocation, filled
 //! markers where every segment settles, a vertical line at each allocation's breakdown).
+//!
+//! Stopped by a request (the `stop` flag), a sweep starts no new run and its running runs end
+//! `interrupted`: `status` says `interrupted` with the runs counted, and the breakdown and
+//! the figure use the completed runs only. A limit sweep is not resumed (it is short): run it
+//! again.
 
 use super::draw::scaled_text;
 use super::error::CampaignError;
-use super::run::{run_metrics, RunError, RunOutcome, RunStatus};
+use super::run::{run_metrics, RunCounts, RunError, RunOutcome, RunStatus, SweepStatus};
 use crate::control::AllocationMode;
 use crate::record::svg::{norm_unit, units, with_unit, Axis, Chart, Line, Panel, Rule, Scale, Shade, PALETTE};
 use crate::record::write_atomic;
@@ -22,7 +27,7 @@ use serde::{Serialize, Serializer};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::str::FromStr;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// STEPS evenly spaced factors from FROM to TO (TO may be below FROM).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,7 +174,11 @@ pub struct LimitSweep {
     pub upper: Vec<f64>,
     /// the factors, in the order asked
     pub scales: Vec<f64>,
-    /// sorted by allocation, then in the order of `scales`
+    /// `completed`, or `interrupted` (runs were stopped or never started)
+    pub status: SweepStatus,
+    /// the runs by how they ended
+    pub counts: RunCounts,
+    /// sorted by allocation, then in the order of `scales` (a run never started has none)
     pub points: Vec<Point>,
     /// per allocation
     pub breakdown: Vec<Breakdown>,
@@ -182,9 +191,10 @@ pub fn runs(grid: &ScaleGrid) -> usize {
     MODES.len() * grid.steps
 }
 
-/// The breakdown of one allocation's points (in any order of factor).
+/// The breakdown of one allocation's points (in any order of factor; interrupted points are
+/// left out).
 pub fn breakdown(allocation: AllocationMode, points: &[&Point]) -> Breakdown {
-    let mut points = points.to_vec();
+    let mut points: Vec<&Point> = points.iter().copied().filter(|p| p.outcome.status.completed()).collect();
     points.sort_by(|a, b| a.scale.total_cmp(&b.scale));
     let mut settles_down_to = None;
     for p in points.iter().rev() {
@@ -224,7 +234,10 @@ pub fn run(
         .map_err(|source| CampaignError::Threads { jobs, source })?;
     let points: Vec<Point> = pool.install(|| {
         work.par_iter()
-            .map(|&(mode, s)| {
+            .filter_map(|&(mode, s)| {
+                if stop.load(Ordering::Relaxed) {
+                    return None;
+                }
                 let text = scaled_text(sc, s, &format!("afc sweep {} --limit-scale: limits × {s}", sc.name));
                 let name = format!("{}-limits{s}", sc.name);
                 let result = scenario::parse(&name, &sc.path, &text)
@@ -241,14 +254,15 @@ pub fn run(
                         )
                     });
                 done();
-                Point {
+                Some(Point {
                     scale: s,
                     allocation: mode,
                     outcome: RunOutcome::of(result),
-                }
+                })
             })
             .collect()
     });
+    let counts = RunCounts::of(work.len(), points.iter().map(|p| p.outcome.status));
     let breakdown = MODES
         .iter()
         .map(|&m| breakdown(m, &points.iter().filter(|p| p.allocation == m).collect::<Vec<_>>()))
@@ -266,6 +280,8 @@ pub fn run(
         lower: limits.lower.clone(),
         upper: limits.upper.clone(),
         scales,
+        status: counts.status(),
+        counts,
         points,
         breakdown,
     })
@@ -334,6 +350,29 @@ pub fn csv(r: &LimitSweep) -> Vec<u8> {
     // (writing into memory cannot fail)
     for p in &r.points {
         w.serialize(CsvLine::of(p)).expect("in memory");
+    }
+    if r.points.is_empty() {
+        // stopped before any run: the header alone, which the writer only writes with a
+        // first line, so one is written and dropped
+        let placeholder = CsvLine {
+            scale: 1.0,
+            allocation: AllocationMode::Fixed,
+            status: RunStatus::Interrupted,
+            settled: false,
+            segments: 0,
+            segments_settled: 0,
+            rms: None,
+            peak: None,
+            last: None,
+            worst_tail_ratio: None,
+            saturation_fraction: None,
+            limit_fraction: None,
+        };
+        w.serialize(placeholder).expect("in memory");
+        let mut bytes = w.into_inner().expect("in memory");
+        let header = bytes.iter().position(|&b| b == b'\n').map_or(bytes.len(), |i| i + 1);
+        bytes.truncate(header);
+        return bytes;
     }
     w.into_inner().expect("in memory")
 }
@@ -447,6 +486,9 @@ pub fn table(r: &LimitSweep) -> String {
         limits_text(r),
         r.scales.len()
     );
+    if r.status == SweepStatus::Interrupted {
+        let _ = writeln!(o, "{} (breakdown of the completed runs)", r.counts.line());
+    }
     let _ = writeln!(
         o,
         "\n{:>8}  {:>12} {:>12} {:>8}   {:>12} {:>12} {:>8}",
@@ -460,7 +502,9 @@ pub fn table(r: &LimitSweep) -> String {
                 "{:>12} {:>12} {:>8}",
                 e(p.outcome.rms),
                 e(p.outcome.peak),
-                if p.outcome.status != RunStatus::Ok {
+                if p.outcome.status == RunStatus::Interrupted {
+                    "INTERRUPTED"
+                } else if p.outcome.status != RunStatus::Ok {
                     "FAILED"
                 } else if p.outcome.settled {
                     "yes"

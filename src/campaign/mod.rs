@@ -5,7 +5,7 @@
 //! writes into its folder:
 //!
 //! * `campaign.json`: what was run (the base scenario's text, seed, samples, allocations,
-//!   shard), so that shards can be checked and merged;
+//!   shard), so that shards can be checked and merged, and a stopped campaign resumed;
 //! * `runs.csv`, `runs.json`: one row per run (draw × allocation), sorted by draw then
 //!   allocation: the drawn values and the run's summary metrics (columns in
 //!   docs/campaigns.md);
@@ -14,19 +14,23 @@
 //! * `worst/<allocation>-draw<i>.toml`: each worst case as a complete scenario that `afc run`
 //!   reproduces.
 //!
-//! Nothing in these files depends on the number of threads, on sharding or on wall-clock
-//! time: the same seed gives the same bytes, and merged shards ([`merge`]) the same bytes as
-//! the unsharded campaign.
+//! Nothing in these files depends on the number of threads, on sharding, on wall-clock time or
+//! on being stopped and resumed: the same seed gives the same bytes, merged shards ([`merge`])
+//! the same bytes as the unsharded campaign, and a campaign stopped by a signal and run again
+//! ([`execute`], [`journal`]) the same bytes as one that ran through.
 //!
 //! Whether a run *settles* is defined in [`run`]. The modules: [`plan`] (the campaign: its
 //! draws and their runs), [`draw`] (what a draw chooses), [`run`] (one run and its outcome, shared with [`limit_sweep`]), [`row`] and
 //! [`runs_csv`] (the rows and their CSV), [`summary`], [`folder`] (writing the folder),
-//! [`shard`] and [`merge`], [`error`]; [`cli`] parses the options and prints.
+//! [`shard`] and [`merge`], [`execute`] and [`journal`] (running into the folder, stopping
+//! and resuming), [`error`]; [`cli`] parses the options and prints.
 
 pub mod cli;
 pub mod draw;
 pub mod error;
+pub mod execute;
 pub mod folder;
+pub mod journal;
 pub mod limit_sweep;
 pub mod manifest;
 pub mod merge;
@@ -38,8 +42,9 @@ pub mod shard;
 pub mod summary;
 
 pub use error::CampaignError;
+pub use execute::Execution;
 pub use folder::write_results;
 pub use manifest::{Manifest, FORMAT_VERSION};
 pub use plan::Campaign;
 pub use row::{sort_rows, Row};
-pub use run::{run_metrics, segment_settles, RunError, RunOutcome, RunStatus};
+pub use run::{run_metrics, segment_settles, RunCounts, RunError, RunOutcome, RunStatus, SweepStatus};

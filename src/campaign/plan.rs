@@ -1,14 +1,14 @@
 //! A campaign ready to run: its base scenario, `[sweep]` table and manifest, the draws it
-//! runs (all, or a shard's), the variant each draw makes, and the runs.
+//! runs (all, or a shard's), the variant each draw makes, and one run of a draw. Running the
+//! whole campaign into its folder is [`super::execute`].
 
 use super::draw::{self, Drawn};
 use super::error::CampaignError;
 use super::manifest::Manifest;
-use super::row::{sort_rows, Row};
+use super::row::Row;
 use super::run::{run_metrics, RunError, RunOutcome};
 use crate::control::AllocationMode;
 use crate::scenario::{self, sweep::SweepConfig, Overrides, Scenario};
-use rayon::prelude::*;
 use std::sync::atomic::AtomicBool;
 
 /// A campaign ready to run.
@@ -40,9 +40,7 @@ impl Campaign {
 
     /// The draws this campaign (or shard) runs.
     pub fn draws(&self) -> Vec<u64> {
-        (0..self.manifest.samples)
-            .filter(|&i| self.manifest.shard.is_none_or(|s| s.has(i)))
-            .collect()
+        self.manifest.draws()
     }
 
     /// What draw `i` chose.
@@ -60,7 +58,7 @@ impl Campaign {
     }
 
     /// Runs draw `i` with `mode` (stopping at the next step once `stop` is set).
-    fn run_one(&self, i: u64, mode: AllocationMode, stop: &AtomicBool) -> Row {
+    pub fn run_one(&self, i: u64, mode: AllocationMode, stop: &AtomicBool) -> Row {
         let drawn = self.drawn(i);
         let text = self.variant_text(i, &drawn, None);
         let name = format!("{}-draw{i}", self.base.name);
@@ -74,31 +72,5 @@ impl Campaign {
                 run_metrics(&sc, ov, &mut [], stop)
             });
         Row::new(i, mode, &drawn, RunOutcome::of(result))
-    }
-
-    /// Runs every (draw, allocation) of this campaign on `jobs` threads; `done` is called
-    /// after each run, and a set `stop` stops the runs at their next step. Rows come back
-    /// sorted by draw, then allocation.
-    pub fn run(&self, jobs: usize, done: &(dyn Fn() + Sync), stop: &AtomicBool) -> Result<Vec<Row>, CampaignError> {
-        let work: Vec<(u64, AllocationMode)> = self
-            .draws()
-            .into_iter()
-            .flat_map(|i| self.manifest.allocations.iter().map(move |&m| (i, m)))
-            .collect();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(jobs.max(1))
-            .build()
-            .map_err(|source| CampaignError::Threads { jobs, source })?;
-        let mut rows: Vec<Row> = pool.install(|| {
-            work.par_iter()
-                .map(|&(i, m)| {
-                    let row = self.run_one(i, m, stop);
-                    done();
-                    row
-                })
-                .collect()
-        });
-        sort_rows(&mut rows);
-        Ok(rows)
     }
 }

@@ -6,6 +6,12 @@
 //! hold one [`RunOutcome`], filled in one place ([`RunOutcome::of`]) from the run's metrics
 //! summary or from why it stopped.
 //!
+//! A run that a stop request ([`crate::interrupt`], or the flag given to the library) cut
+//! short is `interrupted`, not `failed`: it says nothing about the controller, so it has no
+//! metrics, is left out of every statistic and worst case, and a resumed campaign runs it
+//! again. [`RunCounts`] counts a campaign's or a limit sweep's runs by how they ended
+//! (including the runs never started); [`SweepStatus`] says whether all of them ran.
+//!
 //! A segment *settles* when its `settling_time_s` is not null and at most 90 % of the
 //! segment's length: the error is inside its band (5 % of the segment's peak, or 1e-3) over at
 //! least the segment's last 10 %. A run settles when every segment does.
@@ -27,6 +33,8 @@ pub enum RunStatus {
     /// the run itself failed: it diverged, the plant refused its state, or the variant does
     /// not build (`error` says why)
     Failed,
+    /// a stop was requested while the run was going (`error` says when)
+    Interrupted,
 }
 
 impl RunStatus {
@@ -35,6 +43,79 @@ impl RunStatus {
         match self {
             RunStatus::Ok => "ok",
             RunStatus::Failed => "failed",
+            RunStatus::Interrupted => "interrupted",
+        }
+    }
+
+    /// Whether the run ended on its own (ok or failed), so that its row stands.
+    pub fn completed(self) -> bool {
+        self != RunStatus::Interrupted
+    }
+}
+
+/// Whether every run of a campaign or limit sweep ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SweepStatus {
+    /// every run completed (ok or failed)
+    Completed,
+    /// a stop was requested: some runs were interrupted or never started
+    Interrupted,
+}
+
+/// A campaign's or a limit sweep's runs counted by how they ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunCounts {
+    /// every run it has (draws × allocations; factors × allocations)
+    pub runs: usize,
+    /// runs that reached their end
+    pub done: usize,
+    /// runs that failed
+    pub failed: usize,
+    /// runs cut short by a stop request
+    pub interrupted: usize,
+    /// runs never started
+    pub not_started: usize,
+}
+
+impl RunCounts {
+    /// The counts of `runs` runs of which these statuses are known (the rest never started).
+    pub fn of(runs: usize, statuses: impl IntoIterator<Item = RunStatus>) -> Self {
+        let mut c = RunCounts {
+            runs,
+            done: 0,
+            failed: 0,
+            interrupted: 0,
+            not_started: 0,
+        };
+        for s in statuses {
+            match s {
+                RunStatus::Ok => c.done += 1,
+                RunStatus::Failed => c.failed += 1,
+                RunStatus::Interrupted => c.interrupted += 1,
+            }
+        }
+        c.not_started = runs.saturating_sub(c.done + c.failed + c.interrupted);
+        c
+    }
+
+    /// Completed when every run completed.
+    pub fn status(&self) -> SweepStatus {
+        if self.done + self.failed == self.runs {
+            SweepStatus::Completed
+        } else {
+            SweepStatus::Interrupted
+        }
+    }
+
+    /// `status: interrupted — 3 done, 1 failed, 2 interrupted, 10 not started of 16 runs`.
+    pub fn line(&self) -> String {
+        match self.status() {
+            SweepStatus::Completed => format!("status: completed — {} done, {} failed", self.done, self.failed),
+            SweepStatus::Interrupted => format!(
+                "status: interrupted — {} done, {} failed, {} interrupted, {} not started of {} runs",
+                self.done, self.failed, self.interrupted, self.not_started, self.runs
+            ),
         }
     }
 }
@@ -51,7 +132,8 @@ pub enum RunError {
     /// the scenario does not build (its plant, its bank)
     #[error(transparent)]
     Build(ScenarioError),
-    /// the simulation stopped before its end
+    /// the simulation stopped before its end (diverged, the plant refused its state, or a
+    /// stop was requested)
     #[error("{path} ({mode}): {source}")]
     Stopped {
         /// the scenario's path
@@ -63,12 +145,25 @@ pub enum RunError {
     },
 }
 
+impl RunError {
+    /// Whether the run was stopped by a request rather than failing.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(
+            self,
+            RunError::Stopped {
+                source: SimError::Interrupted { .. },
+                ..
+            }
+        )
+    }
+}
+
 /// How one run ended: its status and summary metrics (`None` where the run has none).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunOutcome {
-    /// `ok`, or `failed` (the run stopped: `error` says why)
+    /// `ok`, `failed` or `interrupted` (`error` says why and when)
     pub status: RunStatus,
-    /// every segment settles (false for a failed run)
+    /// every segment settles (false for a failed or interrupted run)
     pub settled: bool,
     /// segments of the run (between failure events)
     pub segments: usize,
@@ -95,7 +190,7 @@ pub struct RunOutcome {
     pub solver_fallbacks: Option<u64>,
     /// every estimate stayed in its box
     pub estimates_inside_boxes: Option<bool>,
-    /// why a run that did not reach its end stopped
+    /// why and when a run that did not reach its end stopped
     pub error: Option<String>,
 }
 
@@ -126,7 +221,11 @@ impl RunOutcome {
         };
         match result {
             Err(e) => {
-                o.status = RunStatus::Failed;
+                o.status = if e.is_interrupted() {
+                    RunStatus::Interrupted
+                } else {
+                    RunStatus::Failed
+                };
                 o.error = Some(e.to_string());
             }
             Ok(s) => {

@@ -1,5 +1,10 @@
 //! `summary.json` of a campaign, and the table printed from it.
 //!
+//! Whether every run of the campaign completed (`status`), and its runs counted by how they
+//! ended (`counts`: done, failed, interrupted, not started). Everything else is computed from
+//! the completed runs only (ok or failed): an interrupted run says nothing about the
+//! controller, so it is in no statistic and never a worst case.
+//!
 //! Per allocation: runs, failed runs, runs in which every segment settles (and their share),
 //! and the distribution (min, p10, median, p90, max, mean; nearest rank) of the RMS and peak
 //! tracking error over the runs that finished. Fixed against QP, over the draws run with both:
@@ -9,18 +14,25 @@
 
 use super::manifest::Manifest;
 use super::row::Row;
-use super::run::RunStatus;
+use super::run::{RunCounts, RunStatus, SweepStatus};
 use crate::control::AllocationMode;
 use serde::Serialize;
 use std::fmt::Write as _;
 
+/// Nearest-rank percentiles and the mean of a set of values.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Distribution {
+    /// the smallest value
     pub min: f64,
+    /// the 10th percentile
     pub p10: f64,
+    /// the median
     pub median: f64,
+    /// the 90th percentile
     pub p90: f64,
+    /// the largest value
     pub max: f64,
+    /// the mean
     pub mean: f64,
 }
 
@@ -44,60 +56,98 @@ impl Distribution {
     }
 }
 
+/// The completed runs of one allocation.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AllocationStats {
+    /// the allocation
     pub allocation: AllocationMode,
+    /// completed runs (ok or failed)
     pub runs: usize,
+    /// runs that failed
     pub failed: usize,
+    /// runs in which every segment settles
     pub settled: usize,
     /// settled / runs (failed runs count as not settled)
     pub settled_share: f64,
+    /// the RMS error over the runs that finished
     pub rms: Option<Distribution>,
+    /// the peak error over the runs that finished
     pub peak: Option<Distribution>,
 }
 
+/// Fixed against QP on the same draws.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FixedVsQp {
     /// draws run with both allocations, both finished
     pub draws: usize,
+    /// of those, draws where QP has the lower RMS error
     pub qp_lower_rms: usize,
+    /// draws where fixed has the lower RMS error
     pub fixed_lower_rms: usize,
+    /// draws where QP has the lower peak error
     pub qp_lower_peak: usize,
+    /// draws where fixed has the lower peak error
     pub fixed_lower_peak: usize,
     /// median over the draws of qp rms / fixed rms
     pub median_rms_ratio: Option<f64>,
+    /// median over the draws of qp peak / fixed peak
     pub median_peak_ratio: Option<f64>,
-    /// over every draw run with both (failed runs count as not settled)
+    /// over every draw whose two runs completed (failed runs count as not settled)
     pub both_settle: usize,
+    /// draws where only the fixed run settles
     pub only_fixed_settles: usize,
+    /// draws where only the QP run settles
     pub only_qp_settles: usize,
+    /// draws where neither settles
     pub neither_settles: usize,
 }
 
+/// One of the worst runs of an allocation.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WorstCase {
+    /// the allocation
     pub allocation: AllocationMode,
+    /// the draw
     pub draw: u64,
+    /// `ok` or `failed` (an interrupted run is never a worst case)
     pub status: RunStatus,
+    /// every segment settles
     pub settled: bool,
+    /// RMS error
     pub rms: Option<f64>,
+    /// peak error
     pub peak: Option<f64>,
+    /// error at the last step
     #[serde(rename = "final")]
     pub last: Option<f64>,
+    /// see [`super::run::RunOutcome::worst_tail_ratio`]
     pub worst_tail_ratio: Option<f64>,
     /// the scenario file, relative to the campaign folder
     pub file: String,
 }
 
+/// `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CampaignSummary {
+    /// the base scenario's name
     pub scenario: String,
+    /// seed of the draws
     pub seed: u64,
+    /// draws of the whole campaign
     pub samples: u64,
+    /// the shard these rows are of (`None`: the whole campaign)
     pub shard: Option<super::shard::Shard>,
+    /// `completed`, or `interrupted` (runs were stopped or never started)
+    pub status: SweepStatus,
+    /// the runs by how they ended
+    pub counts: RunCounts,
+    /// rows written (completed and interrupted runs)
     pub runs: usize,
+    /// per allocation, over the completed runs
     pub allocations: Vec<AllocationStats>,
+    /// fixed against QP, when both ran
     pub fixed_vs_qp: Option<FixedVsQp>,
+    /// the worst completed runs per allocation
     pub worst: Vec<WorstCase>,
 }
 
@@ -109,7 +159,10 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 }
 
 /// The summary of sorted rows.
-pub fn summarize(m: &Manifest, rows: &[Row]) -> CampaignSummary {
+pub fn summarize(m: &Manifest, all_rows: &[Row]) -> CampaignSummary {
+    let counts = RunCounts::of(m.runs().len(), all_rows.iter().map(|r| r.outcome.status));
+    let completed: Vec<Row> = all_rows.iter().filter(|r| r.outcome.status.completed()).cloned().collect();
+    let rows = &completed[..];
     let allocations = m
         .allocations
         .iter()
@@ -204,7 +257,9 @@ pub fn summarize(m: &Manifest, rows: &[Row]) -> CampaignSummary {
         seed: m.seed,
         samples: m.samples,
         shard: m.shard,
-        runs: rows.len(),
+        status: counts.status(),
+        counts,
+        runs: all_rows.len(),
         allocations,
         fixed_vs_qp,
         worst,
@@ -224,6 +279,9 @@ pub fn table(s: &CampaignSummary) -> String {
         "campaign {} — seed {}, {} draws{shard}, {} runs",
         s.scenario, s.seed, s.samples, s.runs
     );
+    if s.status == SweepStatus::Interrupted {
+        let _ = writeln!(o, "{} (statistics of the completed runs)", s.counts.line());
+    }
     let _ = write!(o, "\n{:<36}", "");
     for a in &s.allocations {
         let _ = write!(o, "{:>14}", a.allocation.name());
