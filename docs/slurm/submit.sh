@@ -4,7 +4,8 @@
 #
 #   docs/slurm/submit.sh SCENARIO OUT SAMPLES SHARDS [SEED]
 #
-# The merged campaign lands in OUT/merged. AFC names the afc binary (default: afc on PATH);
+# The merged campaign lands in OUT/merged. A task stopped by preemption or its time limit is
+# requeued and resumes (docs/slurm/campaign.sbatch); the merge waits for it. AFC names the afc binary (default: afc on PATH);
 # extra sbatch options can be given in SBATCH_OPTS (e.g. "--partition=long").
 set -euo pipefail
 if [ $# -lt 4 ]; then

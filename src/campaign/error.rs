@@ -127,8 +127,8 @@ pub enum CampaignError {
     },
     /// a shard that was interrupted or has not finished
     #[error(
-        "{}: incomplete shard: {lacking} of its {draws} draws lack a completed run (it was interrupted or is still running); \
-         run its `afc sweep` command again to resume it, then merge",
+        "{}: incomplete shard: {lacking} of its {draws} draws lack a completed run ({missing} of its {runs} runs); \
+         it was interrupted or is still running: run its `afc sweep` command again to resume it, then merge",
         .dir.display()
     )]
     Incomplete {
@@ -138,6 +138,10 @@ pub enum CampaignError {
         lacking: usize,
         /// the shard's draws
         draws: usize,
+        /// runs not completed
+        missing: usize,
+        /// the shard's runs
+        runs: usize,
     },
     /// an output folder that holds another campaign
     #[error(

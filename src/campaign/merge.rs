@@ -107,6 +107,8 @@ pub fn gather(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Row>), CampaignError> {
                 dir: dir.clone(),
                 lacking,
                 draws: m.draws().len(),
+                missing: expected.len() - shard_rows.len(),
+                runs: expected.len(),
             });
         }
         rows.extend(shard_rows);

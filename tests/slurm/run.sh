@@ -2,7 +2,10 @@
 # End-to-end test of afc campaigns on a real Slurm: a throwaway one-node cluster on this
 # machine runs a small campaign as an array job (docs/slurm/submit.sh), the shards are
 # merged, and the merged folder must equal the same campaign run without Slurm, file for
-# file.
+# file. Then a campaign of longer runs has one array task stopped by SIGTERM in the middle
+# (`scancel --batch --signal=TERM`): its merge must be refused, the task is requeued
+# (`scontrol requeue`), it must resume (its log says so), and the merged folder must again
+# equal the campaign run without Slurm.
 #
 #   bash tests/slurm/run.sh            # from the repository, after `cargo build --release`
 #
@@ -254,3 +257,71 @@ done < "$dir/whole.files"
 rows=$(($(wc -l < "$dir/whole/runs.csv") - 1))
 [ "$rows" = $((2 * samples)) ] || fail "expected $((2 * samples)) rows, got $rows"
 echo "slurm campaign: $rows runs in 2 array tasks, merged folder equals the unsharded run ($(wc -l < "$dir/whole.files") files)"
+
+# --- a task stopped by SIGTERM: merge refused, requeued, resumed ----------------------------
+# the same campaign with runs of 40 s of simulated time, so that a task is stopped mid-way
+long=$dir/long.toml
+sed -e 's/^duration = 3.0$/duration = 40.0/' "$scenario" > "$long"
+grep -q '^duration = 40.0$' "$long" || fail "could not lengthen the scenario"
+"$afc" sweep "$long" --samples $samples --seed $seed --out "$dir/long-whole" --quiet >/dev/null
+stop=$dir/stop
+mkdir -p "$stop"
+array2=$(AFC=$afc sbatch --parsable --array=0-1 --output="$stop/slurm-%A_%a.out" \
+  "$root/docs/slurm/campaign.sbatch" "$long" "$stop" $samples $seed)
+array2=${array2%%;*}
+say "submitted array job $array2 (2 tasks of longer runs)"
+
+# the state of one array task (empty while slurmctld does not answer)
+task_state() { timeout 5 squeue -h -t all --jobs="$1" -o %T 2>/dev/null | head -n 1 || true; }
+# waits until task $1 is in one of the states $2 (a regex)
+wait_state() {
+  local deadline=$(($(date +%s) + timeout_s)) state
+  while :; do
+    state=$(task_state "$1")
+    echo "$state" | grep -Eqx "$2" && return 0
+    running "$ctld" || fail "slurmctld exited while $1 ran"
+    if [ "$(date +%s)" -ge "$deadline" ]; then
+      timeout 5 scontrol show job "$1" >&2 || true
+      fail "task $1 is '${state:-unknown}', not $2, after ${timeout_s}s"
+    fi
+    sleep 0.2
+  done
+}
+
+journal=$stop/shard-1-of-2/journal.jsonl
+deadline=$(($(date +%s) + timeout_s))
+until [ -s "$journal" ]; do
+  [ "$(date +%s)" -lt "$deadline" ] || fail "task 1 completed no run in ${timeout_s}s"
+  sleep 0.1
+done
+timeout 10 scancel --batch --signal=TERM "${array2}_1" || fail "scancel --signal=TERM failed"
+wait_state "${array2}_1" 'FAILED|COMPLETED'
+[ "$(task_state "${array2}_1")" = FAILED ] || fail "task 1 ran to its end before the signal stopped it (make the runs longer)"
+grep -q '"status": "interrupted"' "$stop/shard-1-of-2/summary.json" || fail "task 1's summary.json does not say interrupted"
+say "task 1 stopped after $(wc -l < "$journal") completed runs"
+wait_state "${array2}_0" COMPLETED
+
+if "$afc" sweep-merge "$stop" --out "$stop/merged" >/dev/null 2>"$dir/refused.err"; then
+  fail "sweep-merge took the interrupted shard"
+fi
+grep -q "shard-1-of-2: incomplete shard" "$dir/refused.err" || fail "the refusal does not name the shard: $(cat "$dir/refused.err")"
+[ ! -e "$stop/merged" ] || fail "the refused merge wrote $stop/merged"
+say "merge refused: $(cat "$dir/refused.err")"
+
+timeout 10 scontrol requeue "${array2}_1" || fail "scontrol requeue failed"
+# Slurm holds a requeued job back for about two minutes (its BeginTime); start it at once
+timeout 10 scontrol update JobId="${array2}_1" StartTime=now || fail "cannot release the requeued task"
+wait_state "${array2}_1" COMPLETED
+grep -q "^resuming .*completed runs kept" "$stop/slurm-${array2}_1.out" || {
+  cat "$stop/slurm-${array2}_1.out" >&2
+  fail "the requeued task did not resume"
+}
+[ ! -e "$journal" ] || fail "the resumed shard kept its journal"
+"$afc" sweep-merge "$stop" --out "$stop/merged" >/dev/null || fail "sweep-merge of the resumed shards failed"
+(cd "$dir/long-whole" && find . -type f | sort) > "$dir/long-whole.files"
+(cd "$stop/merged" && find . -type f | sort) > "$dir/long-merged.files"
+cmp "$dir/long-whole.files" "$dir/long-merged.files" || fail "the resumed merge has other files than the unsharded run"
+while read -r f; do
+  cmp "$dir/long-whole/$f" "$stop/merged/$f" || fail "$f differs after the resume"
+done < "$dir/long-whole.files"
+echo "slurm resume: task 1 stopped by SIGTERM, merge refused, requeued and resumed; merged folder equals the unsharded run"
