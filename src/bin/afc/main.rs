@@ -89,9 +89,10 @@ enum Failure {
 
 impl From<afc::campaign::CampaignError> for Failure {
     fn from(e: afc::campaign::CampaignError) -> Self {
-        match e {
-            afc::campaign::CampaignError::Input(m) => Failure::Input(m),
-            other => Failure::Run(other.to_string()),
+        if e.is_input() {
+            Failure::Input(e.to_string())
+        } else {
+            Failure::Run(e.to_string())
         }
     }
 }
@@ -277,8 +278,7 @@ fn compare(args: RunArgs) -> Result<Status, Failure> {
 
 fn sweep(args: afc::campaign::cli::SweepArgs) -> Result<Status, Failure> {
     let sc = load(&args.scenario)?;
-    afc::campaign::cli::sweep(sc, args)?;
-    Ok(Status::Completed)
+    Ok(afc::campaign::cli::sweep(sc, args)?)
 }
 
 /// A run's figure data read back from its log, with its plant's units.
