@@ -20,7 +20,8 @@ use crate::control::AllocationMode;
 use crate::metrics::{Segment, Summary};
 use crate::record::Recorder;
 use crate::scenario::{Overrides, Scenario, ScenarioError};
-use crate::sim::SimError;
+use crate::outcome::Status;
+use crate::runner::RunOptions;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::AtomicBool;
 
@@ -132,29 +133,35 @@ pub enum RunError {
     /// the scenario does not build (its plant, its bank)
     #[error(transparent)]
     Build(ScenarioError),
-    /// the simulation stopped before its end (diverged, the plant refused its state, or a
-    /// stop was requested)
-    #[error("{path} ({mode}): {source}")]
-    Stopped {
+    /// the run diverged (`message` says where and what)
+    #[error("{path} ({mode}): {message}")]
+    Diverged {
         /// the scenario's path
         path: String,
         /// the allocation it ran with
         mode: AllocationMode,
-        /// why it stopped
-        source: SimError,
+        /// the divergence
+        message: String,
     },
+    /// a stop was requested before the run's end
+    #[error("{path} ({mode}): interrupted at t = {t_s:.3} s")]
+    Interrupted {
+        /// the scenario's path
+        path: String,
+        /// the allocation it ran with
+        mode: AllocationMode,
+        /// the simulation time reached, s
+        t_s: f64,
+    },
+    /// the run could not go on (the plant refused its state, a recorder failed)
+    #[error(transparent)]
+    Failed(crate::runner::RunError),
 }
 
 impl RunError {
     /// Whether the run was stopped by a request rather than failing.
     pub fn is_interrupted(&self) -> bool {
-        matches!(
-            self,
-            RunError::Stopped {
-                source: SimError::Interrupted { .. },
-                ..
-            }
-        )
+        matches!(self, RunError::Interrupted { .. })
     }
 }
 
@@ -257,23 +264,35 @@ impl RunOutcome {
     }
 }
 
-/// Runs one configuration of a scenario with the metrics recorder (plus `extra` observers)
-/// until its end or until `stop` is set, and returns its summary, or why it stopped.
+/// Runs one configuration of a scenario through [`crate::run`] (metrics only, plus `extra`
+/// observers) until its end or until `stop` is set, and returns its summary, or why it has
+/// none: a diverged or interrupted run's metrics are not a campaign's.
 pub fn run_metrics(sc: &Scenario, ov: Overrides, extra: &mut [&mut dyn Recorder], stop: &AtomicBool) -> Result<Summary, RunError> {
-    let mut built = sc.build(ov).map_err(RunError::Build)?;
-    let outcome = {
-        let mut recorders: Vec<&mut dyn Recorder> = vec![&mut built.metrics];
-        for r in extra.iter_mut() {
-            recorders.push(&mut **r);
-        }
-        built.simulation.run_until(&built.info, &mut recorders, stop)
+    let mut options = RunOptions {
+        allocation: ov.allocation,
+        solver: ov.solver,
+        ..RunOptions::default()
     }
-    .map_err(|source| RunError::Stopped {
-        path: sc.path.clone(),
-        mode: sc.mode(ov),
-        source,
+    .stop_flag(stop);
+    for r in extra.iter_mut() {
+        options = options.observe(&mut **r);
+    }
+    let report = crate::runner::run(sc, options).map_err(|e| match e {
+        crate::runner::RunError::Scenario(e) => RunError::Build(e),
+        failed => RunError::Failed(failed),
     })?;
-    let mut s = built.metrics.summary(built.patterns_left_out.clone());
-    s.wall_time_s = outcome.wall_time_s;
-    Ok(s)
+    let (path, mode) = (sc.path.clone(), sc.mode(ov));
+    match report.status {
+        Status::Completed => Ok(report.summary),
+        Status::Diverged => Err(RunError::Diverged {
+            path,
+            mode,
+            message: report.stop.map_or_else(|| "diverged".into(), |s| s.message),
+        }),
+        Status::Interrupted => Err(RunError::Interrupted {
+            path,
+            mode,
+            t_s: report.stop.map_or(report.summary.sim_time_s, |s| s.t_s),
+        }),
+    }
 }
