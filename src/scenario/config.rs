@@ -22,12 +22,19 @@ use nalgebra::{DMatrix, DVector};
 /// A validated scenario: everything a run is built from.
 #[derive(Debug, Clone)]
 pub struct ScenarioConfig {
+    /// the top-level `description`
     pub description: String,
+    /// `[system]`: the plant and its true parameters
     pub system: SystemSpec,
+    /// `[simulation] duration, sample_period, substeps`
     pub timing: Timing,
+    /// `[output] record_period`, s
     pub record_period: f64,
+    /// the plant's initial state, from `[initial]`
     pub x0: DVector<f64>,
+    /// `[reference]`: y_d(t)
     pub reference: Reference,
+    /// `[[failure]]` with `bank.units`: the true failure history
     pub schedule: FailureSchedule,
     /// changes of the plant's true parameters, sorted by time
     pub parameter_changes: Vec<ParameterChange>,
@@ -35,9 +42,13 @@ pub struct ScenarioConfig {
     pub patterns: Vec<Pattern>,
     /// patterns left out (rank), and failures no pattern covers
     pub notes: Vec<String>,
+    /// `[controller] family` with its gains
     pub family: Family,
+    /// the rest of `[controller]`: adaptation gains, boxes, basis, initial estimates
     pub bank: BankConfig,
+    /// `[limits]` (±∞ and ∞ where absent)
     pub limits: ActuatorLimits,
+    /// `[allocation]`
     pub allocation: AllocationConfig,
     /// `[simulation] max_output_error, max_state`, or their defaults for this scenario
     pub bounds: DivergenceBounds,
@@ -48,12 +59,19 @@ pub struct ScenarioConfig {
 /// The `[allocation]` table, validated. `rules` has one entry per admissible pattern.
 #[derive(Debug, Clone)]
 pub struct AllocationConfig {
+    /// `mode`: fixed or QP allocation (before `--allocation`)
     pub mode: AllocationMode,
+    /// `fixed`: the fixed rule of each admissible pattern (pinv where not given)
     pub rules: Vec<FixedRuleSpec>,
+    /// `weights`: effort weights W, per actuator
     pub weights: Vec<f64>,
+    /// `preferred`: the QP's preferred effort u_p, per actuator (N or N·m)
     pub preferred: Vec<f64>,
+    /// `slack_weight`: ρ_s, the weight of the QP's force slack
     pub slack_weight: f64,
+    /// `solver` (before `--solver`)
     pub solver: SolverChoice,
+    /// `qp_rows`: how a QP compensator forms its command
     pub qp_rows: QpRows,
     /// Clarabel's iteration limit per stage
     pub max_iterations: u32,

@@ -6,10 +6,13 @@ use std::ops::Range;
 
 /// Spanned view of the document, for turning a field path into a line and column.
 pub struct Locator<'a> {
+    /// the file's name, for messages
     pub file: String,
+    /// the file's text
     pub text: &'a str,
 }
 
+/// The line and column (both from 1; the column in characters) of byte `offset` of `text`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let offset = offset.min(text.len());
     let before = &text[..offset];
@@ -149,6 +152,8 @@ impl<'a> Locator<'a> {
         key_span.map(|s| (s, len))
     }
 
+    /// An error at field `path` (dotted, e.g. `failure[0].start`), located at the deepest part
+    /// of the path the text has.
     pub fn error(&self, path: &str, message: impl Into<String>) -> ScenarioError {
         let (line, column) = line_col(self.text, self.span(path).start);
         ScenarioError {

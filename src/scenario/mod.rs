@@ -4,11 +4,12 @@
 //!   the domain's enums);
 //! * [`locate`]: field paths to line and column, deserializer errors to located errors;
 //! * [`config`]: the semantic checks, once, into a typed [`ScenarioConfig`];
+//! * [`sweep`]: the `[sweep]` table, validated into the ranges a campaign draws from;
 //! * [`builtin`]: the scenarios compiled into the binary.
 //!
 //! [`Scenario::build`] then assembles a fresh, independent run from the validated
 //! configuration. Every error names the file, the line and column, the field and what was
-//! expected. See README.md for the keys.
+//! expected. The keys, their units and defaults are in docs/scenarios.md.
 
 pub mod builtin;
 pub mod config;
@@ -32,10 +33,15 @@ use std::path::Path;
 /// A scenario error: where, which field, what was expected.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioError {
+    /// the scenario file, as named to the loader
     pub file: String,
+    /// line of the field, from 1; 0 when there is no position (the file could not be read)
     pub line: usize,
+    /// column of the field, in characters from 1
     pub column: usize,
+    /// the field's dotted path, e.g. `controller.kd[1]`; empty when no field is at fault
     pub field: String,
+    /// what was expected, or what went wrong
     pub message: String,
 }
 
@@ -74,16 +80,23 @@ pub struct Scenario {
 /// Choices the command line can override.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Overrides {
+    /// `--allocation`: the mode instead of `[allocation] mode`
     pub allocation: Option<AllocationMode>,
+    /// `--solver`: the QP solver instead of `[allocation] solver`
     pub solver: Option<SolverChoice>,
 }
 
 /// Everything a run needs, built from a scenario.
 pub struct Built {
+    /// the run, ready to start
     pub simulation: Simulation,
+    /// what the recorders are told about the run
     pub info: RunInfo,
+    /// the recorder of the run's summary, with its segment boundaries and boxes
     pub metrics: MetricsRecorder,
+    /// the validation's notes: patterns left out for want of rank, failures no pattern covers
     pub patterns_left_out: Vec<String>,
+    /// `[output] record_period`: decimation of the recorded files, s
     pub record_period: f64,
 }
 
