@@ -113,12 +113,16 @@ pub fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
 /// Which estimate of a compensator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EstimateKind {
+    /// χ, in `[0, 1]`: whether the pattern is the true one (χ* is 1 or 0)
     Chi,
+    /// θ, of the unknown plant parameters θ*
     Theta,
+    /// ρ, of the failure-signal values ρ*
     Rho,
 }
 
 impl EstimateKind {
+    /// Its name in keys and messages: `chi`, `theta`, `rho`.
     pub fn name(self) -> &'static str {
         match self {
             EstimateKind::Chi => "chi",
@@ -132,18 +136,36 @@ impl EstimateKind {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Quantity {
     /// component `index` (0-based) of the plant state
-    State { index: usize },
+    State {
+        /// which component
+        index: usize,
+    },
     /// the tracking error norm `‖y − y_d‖₂`
     OutputError,
     /// the controller's command to actuator `actuator` (0-based)
-    Command { actuator: usize },
+    Command {
+        /// which actuator
+        actuator: usize,
+    },
     /// a number the step derives from the state and the command: `output` (y, per output),
     /// `applied` (what reached each actuator), `force_error` (‖B δ‖, the force lost to
     /// clipping, no index)
-    Signal { name: &'static str, index: Option<usize> },
+    Signal {
+        /// `output`, `applied` or `force_error`
+        name: &'static str,
+        /// the component (0-based); `None` for a scalar
+        index: Option<usize>,
+    },
     /// an estimate of the compensator of pattern `pattern` (its name); `index` into its
     /// row-major storage (see `PatternView`)
-    Estimate { pattern: String, kind: EstimateKind, index: usize },
+    Estimate {
+        /// the pattern's name
+        pattern: String,
+        /// χ, θ or ρ
+        kind: EstimateKind,
+        /// position in the estimate's row-major storage
+        index: usize,
+    },
 }
 
 impl Quantity {
@@ -199,6 +221,7 @@ impl fmt::Display for Quantity {
 pub struct Divergence {
     /// simulation time of the offending value, s
     pub t: f64,
+    /// what left its bound
     pub quantity: Quantity,
     /// the offending value (may be NaN or ±∞)
     pub value: f64,

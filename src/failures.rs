@@ -16,13 +16,33 @@ pub enum Basis {
     /// `1` (lock-in-place)
     Constant,
     /// `sin(ω t + φ)`
-    Sinusoid { omega: f64, phase: f64 },
+    Sinusoid {
+        /// ω, rad/s
+        omega: f64,
+        /// φ, rad
+        phase: f64,
+    },
     /// `sgn(sin(2π(t − start)/period))`
-    Square { period: f64, start: f64 },
+    Square {
+        /// T, s
+        period: f64,
+        /// t₀, s (the wave is 0 before it)
+        start: f64,
+    },
     /// `(sgn(sin(2π(t − start)/period)) + 1)/2` — thesis eq. 6.61, `f_a1`
-    SquareHigh { period: f64, start: f64 },
+    SquareHigh {
+        /// T, s
+        period: f64,
+        /// t₀, s (the wave is 0 before it)
+        start: f64,
+    },
     /// `(sgn(sin(2π(t − start)/period)) − 1)/2` — thesis eq. 6.61, `f_a2`
-    SquareLow { period: f64, start: f64 },
+    SquareLow {
+        /// T, s
+        period: f64,
+        /// t₀, s (the wave is 0 before it)
+        start: f64,
+    },
 }
 
 fn square_sign(t: f64, period: f64, start: f64) -> f64 {
@@ -35,6 +55,7 @@ fn square_sign(t: f64, period: f64, start: f64) -> f64 {
 }
 
 impl Basis {
+    /// The basis function's value at time `t` (s).
     pub fn eval(&self, t: f64) -> f64 {
         match *self {
             Basis::Constant => 1.0,
@@ -50,13 +71,16 @@ impl Basis {
 /// What a failed actuator outputs: `Σ_k value_k · basis_k(t)`. A complete failure has no terms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FailureSignal {
+    /// `(basis_k, value_k)`, values in actuator units (N or N·m)
     pub terms: Vec<(Basis, f64)>,
 }
 
 impl FailureSignal {
+    /// A complete failure: the actuator outputs 0.
     pub fn complete() -> Self {
         Self { terms: Vec::new() }
     }
+    /// The failed actuator's output at time `t` (s), in actuator units.
     pub fn eval(&self, t: f64) -> f64 {
         self.terms.iter().map(|(b, v)| v * b.eval(t)).sum()
     }
@@ -70,6 +94,7 @@ pub struct FailureUnits {
 }
 
 impl FailureUnits {
+    /// Every one of the `m` actuators its own unit.
     pub fn singletons(m: usize) -> Self {
         Self {
             units: (0..m).map(|j| vec![j]).collect(),
@@ -79,12 +104,15 @@ impl FailureUnits {
     pub fn new(units: Vec<Vec<usize>>) -> Self {
         Self { units }
     }
+    /// The number of units.
     pub fn len(&self) -> usize {
         self.units.len()
     }
+    /// Whether there are no units.
     pub fn is_empty(&self) -> bool {
         self.units.is_empty()
     }
+    /// The actuators (0-based) of unit `unit` (0-based).
     pub fn actuators(&self, unit: usize) -> &[usize] {
         &self.units[unit]
     }
@@ -94,13 +122,18 @@ impl FailureUnits {
 /// at `end` if given.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FailureEvent {
+    /// the failing unit (0-based index into [`FailureUnits`])
     pub unit: usize,
+    /// failure time, s
     pub start: f64,
+    /// recovery time, s; `None`: failed to the end of the run
     pub end: Option<f64>,
+    /// what each of the unit's actuators outputs while failed
     pub signal: FailureSignal,
 }
 
 impl FailureEvent {
+    /// Whether the unit is failed at time `t` (s): `start ≤ t < end`.
     pub fn active(&self, t: f64) -> bool {
         t >= self.start && self.end.is_none_or(|e| t < e)
     }
@@ -114,7 +147,9 @@ impl FailureEvent {
 /// The true failure history of a run (unknown to the controller).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FailureSchedule {
+    /// the actuators that fail together
     pub units: FailureUnits,
+    /// the failures of the run
     pub events: Vec<FailureEvent>,
 }
 

@@ -13,10 +13,11 @@
 //!
 //! A run can stop early in two orderly ways, both at a step boundary and both with every
 //! recorder finished up to there: a requested stop (the flag handed to
-//! [`Simulation::run_until`]; one atomic load per step) ends it as [`SimError::Interrupted`], and a value that leaves its bound or stops being
-//! finite ([`crate::divergence`]) as [`SimError::Diverged`] — checked before a step is
-//! published, so no such value reaches a recorder. Each step's events (failures starting or
-//! ending, solver fallbacks) go to [`Recorder::event`] after the step.
+//! [`Simulation::run_until`]; one atomic load per step) ends it as [`SimError::Interrupted`],
+//! and a value that leaves its bound or stops being finite ([`crate::divergence`]) as
+//! [`SimError::Diverged`] — checked before a step is published, so no such value reaches a
+//! recorder. Each step's events (failures starting or ending, solver fallbacks) go to
+//! [`Recorder::event`] after the step.
 
 use crate::control::{Bank, BankError, Family, FamilySignals, PatternView, Reference};
 use crate::divergence::{first_non_finite, Divergence, DivergenceBounds, EstimateKind, Quantity};
@@ -32,12 +33,16 @@ use std::time::Instant;
 /// Actuator limits applied by the plant (±∞ and ∞ for none).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ActuatorLimits {
+    /// per actuator, the least effort (N or N·m)
     pub lower: Vec<f64>,
+    /// per actuator, the greatest effort (N or N·m)
     pub upper: Vec<f64>,
+    /// per actuator, the greatest change of effort (N/s or N·m/s)
     pub rate: Vec<f64>,
 }
 
 impl ActuatorLimits {
+    /// No limits on any of the `m` actuators.
     pub fn none(m: usize) -> Self {
         Self {
             lower: vec![f64::NEG_INFINITY; m],
@@ -45,6 +50,7 @@ impl ActuatorLimits {
             rate: vec![f64::INFINITY; m],
         }
     }
+    /// Whether any limit is finite.
     pub fn any(&self) -> bool {
         self.lower
             .iter()
@@ -54,10 +60,14 @@ impl ActuatorLimits {
     }
 }
 
+/// The clock of a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Timing {
+    /// control period T_s, s
     pub sample_period: f64,
+    /// length of the run, s
     pub duration: f64,
+    /// RK4 substeps per sample
     pub substeps: usize,
 }
 
@@ -75,22 +85,33 @@ pub const CLIP_TOLERANCE: f64 = 1e-9;
 /// At `time`, the plant's true `parameter` becomes `value` (the controller is not told).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParameterChange {
+    /// when, s
     pub time: f64,
+    /// the name of the plant's parameter, as in `[system]` (e.g. `m_p`)
     pub parameter: String,
+    /// its new value, in the parameter's unit
     pub value: f64,
 }
 
 /// One run, ready to start.
 pub struct Simulation {
+    /// the plant, with its true parameters
     pub plant: Box<dyn Plant>,
+    /// the controller family (its signals and, for Slotine–Li, the θ law)
     pub family: Family,
+    /// the compensator bank, one compensator per failure pattern
     pub bank: Bank,
+    /// the desired outputs y_d(t)
     pub reference: Reference,
+    /// the true failure history
     pub schedule: FailureSchedule,
     /// sorted by time; each applies from the first sample at or after its time
     pub parameter_changes: Vec<ParameterChange>,
+    /// the effort and rate limits the plant applies
     pub limits: ActuatorLimits,
+    /// sample period, duration and substeps
     pub timing: Timing,
+    /// the plant's initial state x(0)
     pub x0: DVector<f64>,
     /// the bounds whose violation stops the run as diverged
     pub bounds: DivergenceBounds,
@@ -101,7 +122,9 @@ pub struct Simulation {
 pub struct RunOutcome {
     /// control steps run (and handed to the recorders)
     pub steps: u64,
+    /// the plant state after the last step run
     pub final_state: DVector<f64>,
+    /// wall-clock time of the whole loop, recorders included, s
     pub wall_time_s: f64,
     /// per step, the wall-clock nanoseconds of the control computation: family signals, bank
     /// command and adaptive laws (not the plant, not the recorders)
@@ -139,18 +162,42 @@ struct Workspace {
 /// the file recorders leave nothing behind.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// the bank could not compute its command
     #[error("t = {t:.3} s: {source}")]
-    Bank { t: f64, source: BankError },
+    Bank {
+        /// simulation time of the step, s
+        t: f64,
+        /// what the bank reported
+        source: BankError,
+    },
     /// a bound of [`DivergenceBounds`] was exceeded or a number stopped being finite
     #[error("{divergence}")]
-    Diverged { divergence: Divergence, outcome: Box<RunOutcome> },
+    Diverged {
+        /// what left its bound, and when
+        divergence: Divergence,
+        /// the outcome of the steps run before it
+        outcome: Box<RunOutcome>,
+    },
     /// a stop was requested (the flag of [`Simulation::run_until`]); `t` is the simulation
     /// time reached
     #[error("interrupted at t = {t:.3} s")]
-    Interrupted { t: f64, outcome: Box<RunOutcome> },
+    Interrupted {
+        /// simulation time reached, s
+        t: f64,
+        /// the outcome of the steps run up to there
+        outcome: Box<RunOutcome>,
+    },
     /// the plant cannot continue from its state (e.g. a singular configuration)
     #[error("t = {t:.3} s: {source}; state {state:?}")]
-    Plant { t: f64, state: Vec<f64>, source: PlantError },
+    Plant {
+        /// simulation time, s
+        t: f64,
+        /// the plant state it could not continue from
+        state: Vec<f64>,
+        /// what the plant reported
+        source: PlantError,
+    },
+    /// a recorder failed
     #[error(transparent)]
     Record(#[from] RecordError),
 }
