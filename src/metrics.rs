@@ -1,8 +1,9 @@
-//! Run metrics (docs/mathematics.md, "Metrics"): a [`Recorder`] that keeps running sums and, at the end, the
-//! [`Summary`] the CLI prints as a table and as JSON.
+//! Run metrics (docs/mathematics.md, "Metrics"): a [`Recorder`] that keeps running sums and,
+//! at the end, the [`Summary`] the CLI prints as a table and as JSON.
 //!
 //! * tracking error: `‖y − y_d‖₂` in output units; RMS, peak and final over the run and per
-//!   segment, segments split at every failure start and end;
+//!   segment, segments split at every failure start and end and every change of a true
+//!   parameter;
 //! * settling time of a segment: the time from the segment's start after which the error
 //!   stays within `max(SETTLE_FRACTION · segment peak, SETTLE_ABS)` to the segment's end,
 //!   `None` when the last sample is outside;
@@ -18,39 +19,62 @@ use crate::control::AllocationMode;
 use crate::record::{chi_mean, RecordError, Recorder, RunInfo, StepView};
 use serde::Serialize;
 
+/// The settling band as a fraction of the segment's peak error.
 pub const SETTLE_FRACTION: f64 = 0.05;
+/// The least width of the settling band, output units (m, rad).
 pub const SETTLE_ABS: f64 = 1e-3;
+/// The last fraction of a segment over which `tail_peak` is taken.
 pub const TAIL_FRACTION: f64 = 0.1;
 
+/// The tracking error `‖y − y_d‖₂` over a run, output units (m, rad).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct ErrorStats {
+    /// root mean square over the samples
     pub rms: f64,
+    /// largest sample
     pub peak: f64,
+    /// last sample (key `final`)
     #[serde(rename = "final")]
     pub last: f64,
 }
 
+/// The metrics of one segment: the time between two consecutive failure starts, ends or
+/// parameter changes (or the run's start and end).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Segment {
+    /// start, s
     pub start_s: f64,
+    /// end, s
     pub end_s: f64,
+    /// RMS tracking error, output units
     pub rms: f64,
+    /// peak tracking error, output units
     pub peak: f64,
+    /// tracking error at the segment's last sample (key `final`)
     #[serde(rename = "final")]
     pub last: f64,
+    /// time from the segment's start after which the error stays inside `settle_tolerance`,
+    /// s; `None` when the last sample is outside
     pub settling_time_s: Option<f64>,
+    /// `max(SETTLE_FRACTION · peak, SETTLE_ABS)`, output units
     pub settle_tolerance: f64,
     /// peak error over the last `TAIL_FRACTION` of the segment: "has it come back toward zero",
     /// robust to where an oscillating error happens to be at the last sample
     pub tail_peak: f64,
+    /// share of the segment's steps at which the plant clipped a healthy command
     pub saturation_fraction: f64,
+    /// RMS of `‖B δ‖`, the generalized force lost to clipping
     pub force_error_rms: f64,
 }
 
+/// Per-step wall-clock times, ns.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct Latency {
+    /// median (nearest rank)
     pub median: u64,
+    /// 99th percentile (nearest rank)
     pub p99: u64,
+    /// largest
     pub max: u64,
 }
 
@@ -74,63 +98,105 @@ impl Latency {
     }
 }
 
+/// The effort applied to one actuator over a run (failure values included), N or N·m.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct ActuatorEffort {
+    /// the actuator, numbered from 1
     pub actuator: usize,
+    /// largest `|τ_j|`
     pub peak: f64,
+    /// RMS of `τ_j`
     pub rms: f64,
 }
 
+/// The values an estimate took over a run.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Range {
+    /// least value
     pub min: f64,
+    /// greatest value
     pub max: f64,
 }
 
+/// The estimates of one pattern's compensator over a run.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct PatternEstimates {
+    /// the pattern's name
     pub name: String,
+    /// range of χ over all its rows
     pub chi: Range,
+    /// mean of χ over its rows at the last step
     pub chi_final_mean: f64,
+    /// range of each θ component (empty without unknown parameters)
     pub theta: Vec<Range>,
+    /// range of ρ over all its failed actuators and basis functions; `None` for the
+    /// no-failure pattern
     pub rho: Option<Range>,
+    /// whether χ stayed in `[0, 1]` and θ and ρ in their boxes
     pub inside_boxes: bool,
 }
 
+/// The paths of the files a run wrote (`None` for one not written).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Outputs {
+    /// the MCAP log
     pub mcap: Option<String>,
+    /// the figure
     pub svg: Option<String>,
+    /// the trajectory CSV
     pub csv: Option<String>,
 }
 
 /// The machine-readable summary of one run. These keys stay stable; more may be added.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Summary {
+    /// the scenario's name (its file stem)
     pub scenario: String,
+    /// the system's kind, e.g. `platform_ch6`
     pub system: String,
+    /// the allocation mode it ran with
     pub allocation: AllocationMode,
+    /// `backstepping` or `slotine_li`
     pub family: String,
+    /// control steps run
     pub steps: u64,
+    /// simulated time reached, s
     pub sim_time_s: f64,
+    /// wall-clock time of the loop with its recorders, s; filled in by the caller
     pub wall_time_s: f64,
+    /// the tracking error over the whole run
     pub tracking: ErrorStats,
+    /// per segment between failure starts, ends and parameter changes
     pub segments: Vec<Segment>,
+    /// share of steps at which the plant clipped a healthy command
     pub saturation_fraction: f64,
+    /// share of steps with a healthy actuator's applied effort at a finite limit
     pub limit_fraction: f64,
+    /// RMS over steps of `‖B δ‖`, the generalized force lost to clipping
     pub force_error_rms: f64,
+    /// wall-clock time of the bank's command per step (every compensator's allocation, not
+    /// the laws)
     pub allocation_latency_ns: Latency,
     /// the whole control computation per step (family signals, bank command, adaptive laws;
     /// not the plant or the recorders); filled in by the caller from the run's outcome
     pub step_latency_ns: Latency,
+    /// QP solves over the run
     pub qp_solves: u64,
+    /// QP solves in which Clarabel ran
     pub clarabel_solves: u64,
+    /// QP solves that fell back (clip and re-fix)
     pub solver_fallbacks: u64,
+    /// the names of the bank's patterns
     pub patterns: Vec<String>,
+    /// notes on the bank: patterns left out for want of rank, failures no pattern covers
     pub patterns_left_out: Vec<String>,
+    /// per actuator
     pub effort: Vec<ActuatorEffort>,
+    /// per pattern
     pub estimates: Vec<PatternEstimates>,
+    /// whether every estimate of every pattern stayed inside its box
     pub estimates_inside_boxes: bool,
+    /// the files written; filled in by the caller
     pub outputs: Outputs,
 }
 
@@ -182,7 +248,7 @@ pub struct MetricsRecorder {
 }
 
 impl MetricsRecorder {
-    /// `boundaries`: failure event times inside (0, duration); `lower`/`upper`: actuator limits
+    /// `boundaries`: segment boundaries inside (0, duration), s; `lower`/`upper`: actuator limits
     /// (for `limit_fraction`); boxes as returned by `Bank::estimate_boxes`.
     pub fn new(
         boundaries: Vec<f64>,
@@ -238,11 +304,12 @@ impl MetricsRecorder {
         }
     }
 
+    /// The segment boundaries it was built with, s.
     pub fn boundaries(&self) -> &[f64] {
         &self.boundaries
     }
 
-    /// The summary; `wall_time_s` and `mcap` are filled in by the caller.
+    /// The summary; `wall_time_s`, `step_latency_ns` and `outputs` are filled in by the caller.
     pub fn summary(&self, patterns_left_out: Vec<String>) -> Summary {
         let info = self.info.as_ref().expect("begin was called");
         let steps = self.steps.max(1) as f64;

@@ -12,6 +12,7 @@ use serde::Serialize;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
+    /// ran to the scenario's duration (exit code 0)
     Completed,
     /// stopped at a diverging value (exit code 3)
     Diverged,
@@ -45,6 +46,7 @@ pub struct StopReport {
     /// the bound it exceeded; `null` where only finiteness is required
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bound: Option<Option<f64>>,
+    /// the reason in words, as the CLI prints it
     pub message: String,
 }
 
@@ -66,7 +68,9 @@ impl StopReport {
 pub struct EventsReport {
     /// every event (failure starts and ends, fallbacks, the stop)
     pub total: u64,
+    /// failures that started (a unit failing)
     pub failures: u64,
+    /// QP solves that fell back (clip and re-fix)
     pub solver_fallbacks: u64,
     /// the first few, in order
     pub first: Vec<EventEntry>,
@@ -89,12 +93,16 @@ impl From<&EventLog> for EventsReport {
 /// A run's summary with its status.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
+    /// the metrics, serialized at the top level
     #[serde(flatten)]
     pub summary: Summary,
     /// the scenario's duration, s (`sim_time_s` is the time the run reached)
     pub duration_s: f64,
+    /// how the run ended
     pub status: Status,
+    /// why and when it stopped early; `None` for a completed run
     pub stop: Option<StopReport>,
+    /// the counts and first few of its events
     pub events: EventsReport,
 }
 
