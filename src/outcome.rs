@@ -21,17 +21,6 @@ pub enum Status {
     Interrupted,
 }
 
-impl Status {
-    /// The process exit code of a run that ended so.
-    pub fn exit_code(self) -> u8 {
-        match self {
-            Status::Completed => 0,
-            Status::Diverged => 3,
-            Status::Interrupted => crate::interrupt::EXIT_CODE,
-        }
-    }
-}
-
 /// Why and when a run stopped before its end.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StopReport {

@@ -18,12 +18,12 @@
 //! domain, a recorder cannot write) is an [`RunError::Failed`].
 
 use crate::control::AllocationMode;
-use crate::record::EventLog;
 use crate::metrics::Latency;
 use crate::outcome::RunReport;
 use crate::record::csv::CsvRecorder;
 use crate::record::mcap::McapRecorder;
 use crate::record::svg::SvgPlotRecorder;
+use crate::record::EventLog;
 use crate::record::Recorder;
 use crate::scenario::{Overrides, Scenario, ScenarioError};
 use crate::sim::SimError;

@@ -52,7 +52,10 @@ fn sources(path: &Path) -> Vec<PathBuf> {
                 .windows(2)
                 .filter(|w| w[0] == "#[cfg(test)]")
                 .filter_map(|w| {
-                    let name = w[1].strip_prefix("mod ").or_else(|| w[1].strip_prefix("pub mod "))?.strip_suffix(';')?;
+                    let name = w[1]
+                        .strip_prefix("mod ")
+                        .or_else(|| w[1].strip_prefix("pub mod "))?
+                        .strip_suffix(';')?;
                     Some([own.join(format!("{name}.rs")), own.join(name)])
                 })
                 .flatten()
@@ -145,9 +148,16 @@ fn from_code(modules: &BTreeSet<String>) -> BTreeMap<String, BTreeSet<String>> {
     let src = Path::new(ROOT).join("src");
     let mut graph = BTreeMap::new();
     for m in modules {
-        let path = if src.join(m).is_dir() { src.join(m) } else { src.join(format!("{m}.rs")) };
+        let path = if src.join(m).is_dir() {
+            src.join(m)
+        } else {
+            src.join(format!("{m}.rs"))
+        };
         let files = sources(&path);
-        let mut uses: BTreeSet<String> = referenced(&files, "crate::").into_iter().filter(|n| modules.contains(n) && n != m).collect();
+        let mut uses: BTreeSet<String> = referenced(&files, "crate::")
+            .into_iter()
+            .filter(|n| modules.contains(n) && n != m)
+            .collect();
         if !referenced(&files, "afc_allocation::").is_empty() {
             uses.insert("afc_allocation".into());
         }
@@ -174,9 +184,7 @@ fn the_module_table_matches_the_code() {
     for (m, uses) in &code {
         match table.get(m) {
             None => wrong.push(format!("`{m}` has no row")),
-            Some(doc) if doc != uses => wrong.push(format!(
-                "`{m}`: the code uses {uses:?}, the table says {doc:?}"
-            )),
+            Some(doc) if doc != uses => wrong.push(format!("`{m}`: the code uses {uses:?}, the table says {doc:?}")),
             Some(_) => {}
         }
     }
@@ -192,7 +200,12 @@ fn the_module_table_matches_the_code() {
 fn the_module_graph_has_no_cycle() {
     let code = from_code(&library_modules());
     // depth-first search; a module met again while on the stack closes a cycle
-    fn visit(m: &str, graph: &BTreeMap<String, BTreeSet<String>>, stack: &mut Vec<String>, done: &mut BTreeSet<String>) -> Option<Vec<String>> {
+    fn visit(
+        m: &str,
+        graph: &BTreeMap<String, BTreeSet<String>>,
+        stack: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<Vec<String>> {
         if done.contains(m) {
             return None;
         }

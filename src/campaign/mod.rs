@@ -25,7 +25,6 @@
 //! [`shard`] and [`merge`], [`execute`] and [`journal`] (running into the folder, stopping
 //! and resuming), [`error`]; [`cli`] parses the options and prints.
 
-pub mod cli;
 pub mod draw;
 pub mod error;
 pub mod execute;

@@ -18,10 +18,10 @@
 
 use crate::control::AllocationMode;
 use crate::metrics::{Segment, Summary};
-use crate::record::Recorder;
-use crate::scenario::{Overrides, Scenario, ScenarioError};
 use crate::outcome::Status;
+use crate::record::Recorder;
 use crate::runner::RunOptions;
+use crate::scenario::{Overrides, Scenario, ScenarioError};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::AtomicBool;
 

@@ -26,7 +26,8 @@ pub use bank::{AllocationSetup, Bank, BankConfig, BankDims, BankError, EstimateB
 pub use fallback::{FallbackLog, FallbackRecord, FALLBACK_LOG_LEN};
 
 /// Fixed allocation (the thesis's design matrices) or a QP per compensator and step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum AllocationMode {
     /// one fixed rule per pattern (`select`, `share` or `pinv`)

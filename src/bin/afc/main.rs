@@ -3,15 +3,18 @@
 //! Exit codes: 0 success, 2 bad input (scenario or command line), 1 a run failed, 3 a run
 //! diverged, 130 interrupted (SIGINT/SIGTERM; the outputs hold the run up to there).
 
+mod interrupt;
+mod progress;
+mod sweep;
 mod table;
 
 use afc::outcome::{RunReport, Status};
-use afc::progress::Progress;
 use afc::record::plot::{read_trace, PlotError};
 use afc::record::svg::{compare_figure, Trace};
 use afc::scenario::{self, builtin, AllocationMode, Scenario, ScenarioError, SolverChoice};
 use afc::{FileOutputs, RunError, RunOptions};
 use clap::{Parser, Subcommand};
+use progress::Progress;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -69,9 +72,9 @@ enum Command {
     /// Fault-injection campaign: draw variants from the scenario's [sweep] table and run them
     /// in parallel (runs.csv, runs.json, summary.json, worst/); or, with --limit-scale, a
     /// limit sweep (limits.csv, limits.json, limits.svg).
-    Sweep(afc::campaign::cli::SweepArgs),
+    Sweep(sweep::SweepArgs),
     /// Join shard folders of `afc sweep --shard` into one campaign folder.
-    SweepMerge(afc::campaign::cli::MergeArgs),
+    SweepMerge(sweep::MergeArgs),
     /// Redraw a run's figure from its MCAP log.
     Plot {
         /// the run's log (<out>/<allocation>.mcap)
@@ -107,7 +110,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // SIGINT/SIGTERM: stop every run at its next step and finish the outputs; a second one exits
     // at once (afc::interrupt)
-    if let Err(e) = afc::interrupt::install() {
+    if let Err(e) = interrupt::install() {
         eprintln!("warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run will lose its outputs");
     }
     let result = match cli.command {
@@ -123,13 +126,11 @@ fn main() -> ExitCode {
         Some(Command::Compare { args }) => compare(args),
         Some(Command::List) => list(),
         Some(Command::Sweep(args)) => sweep(args),
-        Some(Command::SweepMerge(args)) => afc::campaign::cli::sweep_merge(args)
-            .map(|()| Status::Completed)
-            .map_err(Failure::from),
+        Some(Command::SweepMerge(args)) => sweep::sweep_merge(args).map(|()| Status::Completed).map_err(Failure::from),
         Some(Command::Plot { mcap, out }) => plot(&mcap, out),
     };
     match result {
-        Ok(status) => ExitCode::from(status.exit_code()),
+        Ok(status) => ExitCode::from(exit_code(status)),
         Err(Failure::Input(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(2)
@@ -138,6 +139,15 @@ fn main() -> ExitCode {
             eprintln!("error: {msg}");
             ExitCode::from(1)
         }
+    }
+}
+
+/// The process exit code of a command whose runs ended so.
+fn exit_code(status: Status) -> u8 {
+    match status {
+        Status::Completed => 0,
+        Status::Diverged => 3,
+        Status::Interrupted => interrupt::EXIT_CODE,
     }
 }
 
@@ -164,7 +174,7 @@ fn execute(
             csv,
             ..FileOutputs::log_and_figure(out_dir)
         })
-        .stop_flag(afc::interrupt::flag())
+        .stop_flag(interrupt::flag())
         .observe(&mut bar);
     options.solver = solver;
     let report = afc::run(sc, options).map_err(|e| match e {
@@ -276,9 +286,9 @@ fn compare(args: RunArgs) -> Result<Status, Failure> {
     Ok(worst(&[&fixed, &qp]))
 }
 
-fn sweep(args: afc::campaign::cli::SweepArgs) -> Result<Status, Failure> {
+fn sweep(args: sweep::SweepArgs) -> Result<Status, Failure> {
     let sc = load(&args.scenario)?;
-    Ok(afc::campaign::cli::sweep(sc, args)?)
+    Ok(sweep::sweep(sc, args)?)
 }
 
 /// A run's figure data read back from its log, with its plant's units.

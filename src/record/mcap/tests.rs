@@ -181,8 +181,8 @@ fn messages_match_their_schemas_and_content() {
 
 #[test]
 fn events_are_foxglove_log_messages() {
-    use crate::divergence::{Divergence, Quantity};
     use crate::control::FallbackRecord;
+    use crate::divergence::{Divergence, Quantity};
     let dir = TestDir::new();
     let path = dir.join("run.mcap");
     let info = info();

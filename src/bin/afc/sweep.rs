@@ -2,18 +2,18 @@
 //! work is in the library modules, which take the stop flag as a parameter; this is the one
 //! place that hands them the process-wide flag ([`crate::interrupt::flag`]).
 
-use super::error::CampaignError;
-use super::execute::Execution;
-use super::limit_sweep::{self, ScaleGrid};
-use super::manifest::{Manifest, FORMAT_VERSION};
-use super::plan::Campaign;
-use super::run::SweepStatus;
-use super::shard::Shard;
-use super::{merge, summary};
-use crate::control::AllocationMode;
-use crate::outcome::Status;
 use crate::progress::Progress;
-use crate::scenario::{Scenario, SolverChoice};
+use afc::campaign::error::CampaignError;
+use afc::campaign::execute::Execution;
+use afc::campaign::limit_sweep::{self, ScaleGrid};
+use afc::campaign::manifest::{Manifest, FORMAT_VERSION};
+use afc::campaign::plan::Campaign;
+use afc::campaign::run::SweepStatus;
+use afc::campaign::shard::Shard;
+use afc::campaign::{merge, summary};
+use afc::control::AllocationMode;
+use afc::outcome::Status;
+use afc::scenario::{Scenario, SolverChoice};
 use std::path::PathBuf;
 
 /// Which allocations a campaign runs.

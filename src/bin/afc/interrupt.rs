@@ -12,7 +12,7 @@
 //!   summary so far, marked interrupted, and exits with code 130. `compare` and campaigns
 //!   stop all their runs, since they share the flag.
 //! * the **second** signal removes every temporary output file this process has open
-//!   ([`crate::record::remove_temp_files`]) and exits with code 130 at once, without waiting
+//!   ([`afc::record::remove_temp_files`]) and exits with code 130 at once, without waiting
 //!   for the recorders. The same signal again within [`REPEAT_WINDOW`] of the first is the same
 //!   request, not a second one: GNU `timeout` sends its signal to the command and then to the
 //!   command's process group, so the command receives it twice, microseconds apart (and
@@ -23,8 +23,8 @@
 //!
 //! Without [`install`] (the library used on its own) nothing sets the flag except [`request`].
 //!
-//! [`Simulation::run`]: crate::sim::Simulation::run
-//! [`SimError::Interrupted`]: crate::sim::SimError::Interrupted
+//! [`Simulation::run`]: afc::sim::Simulation::run
+//! [`SimError::Interrupted`]: afc::sim::SimError::Interrupted
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -68,7 +68,7 @@ pub fn install() -> std::io::Result<()> {
             }
             first.get_or_insert((signal, std::time::Instant::now()));
             if REQUESTED.swap(true, Ordering::SeqCst) {
-                let removed = crate::record::remove_temp_files();
+                let removed = afc::record::remove_temp_files();
                 eprintln!("afc: second {name}: exiting at once (removed {removed} temporary file(s))");
                 std::process::exit(i32::from(EXIT_CODE));
             }

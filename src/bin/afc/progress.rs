@@ -6,7 +6,7 @@
 //! [`UPDATE_EVERY`] control steps (no allocation per step: the bar redraws itself at most a
 //! few times a second). A campaign's bar ([`Progress::runs`]) counts runs done.
 
-use crate::record::{RecordError, Recorder, RunInfo, StepView};
+use afc::record::{RecordError, Recorder, RunInfo, StepView};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
