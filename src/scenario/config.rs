@@ -53,7 +53,7 @@ pub struct ScenarioConfig {
     /// `[simulation] max_output_error, max_state`, or their defaults for this scenario
     pub bounds: DivergenceBounds,
     /// `[sweep]`, for `afc sweep` (see [`super::sweep`])
-    pub sweep: Option<super::sweep::SweepConfig>,
+    pub sweep: Option<super::sweep_table::SweepConfig>,
 }
 
 /// The `[allocation]` table, validated. `rules` has one entry per admissible pattern.

@@ -16,6 +16,7 @@ pub mod config;
 pub mod locate;
 pub mod schema;
 pub mod sweep;
+pub mod sweep_table;
 
 pub use crate::control::AllocationMode;
 pub use afc_allocation::SolverChoice;

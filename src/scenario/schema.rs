@@ -44,7 +44,7 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub output: OutputSpec,
     /// the ranges `afc sweep` draws variants from (see [`super::sweep`])
-    pub sweep: Option<super::sweep::SweepSpec>,
+    pub sweep: Option<super::sweep_table::SweepSpec>,
 }
 
 /// `[system]`: the plant and its true parameters (defaults: the thesis's values).
