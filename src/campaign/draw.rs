@@ -21,8 +21,9 @@ use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Tab
 pub struct DrawnEvent {
     /// 1-based unit numbers (actuator numbers when every actuator is its own unit)
     pub units: Vec<usize>,
+    /// failure time, s
     pub start: f64,
-    /// `None`: stays failed to the end of the run
+    /// recovery time, s; `None`: stays failed to the end of the run
     pub end: Option<f64>,
     /// per unit: `constant` or `complete`
     pub signals: Vec<SweepSignal>,
@@ -33,9 +34,11 @@ pub struct DrawnEvent {
 /// What a draw chose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Drawn {
+    /// the factor on every actuator limit (lower, upper, rate); 1 without `sweep.limit_scale`
     pub limit_scale: f64,
     /// `[system]` key → value, in key order
     pub parameters: Vec<(String, f64)>,
+    /// the failure events, in time order; they replace the scenario's `[[failure]]` list
     pub events: Vec<DrawnEvent>,
 }
 

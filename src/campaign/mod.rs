@@ -23,7 +23,7 @@
 //! draws and their runs), [`draw`] (what a draw chooses), [`run`] (one run and its outcome, shared with [`limit_sweep`]), [`row`] and
 //! [`runs_csv`] (the rows and their CSV), [`summary`], [`folder`] (writing the folder),
 //! [`shard`] and [`merge`], [`execute`] and [`journal`] (running into the folder, stopping
-//! and resuming), [`error`]; [`cli`] parses the options and prints.
+//! and resuming), [`error`]; the binary's `sweep` command parses the options and prints.
 
 pub mod draw;
 pub mod error;

@@ -6,7 +6,7 @@
 //! hold one [`RunOutcome`], filled in one place ([`RunOutcome::of`]) from the run's metrics
 //! summary or from why it stopped.
 //!
-//! A run that a stop request ([`crate::interrupt`], or the flag given to the library) cut
+//! A run that a stop request (the binary's SIGINT/SIGTERM handler, or any stop flag given to the library) cut
 //! short is `interrupted`, not `failed`: it says nothing about the controller, so it has no
 //! metrics, is left out of every statistic and worst case, and a resumed campaign runs it
 //! again. [`RunCounts`] counts a campaign's or a limit sweep's runs by how they ended

@@ -130,16 +130,23 @@ pub const MIN_SIN_KNEE: f64 = 0.05;
 /// configuration that `check_state` reports.
 const SIN_FLOOR: f64 = 1e-6;
 
+/// The helicopter of thesis ch. 8: the body's true parameters (the `[system]` keys of the same
+/// names), the legs and the ground under the feet.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HelicopterCh8 {
-    /// body mass M_c (kg), roll and pitch inertias I_r, I_p (kg·m²): unknown to the controller
+    /// body mass M_c (kg), unknown to the controller
     pub m_c: f64,
+    /// body roll inertia I_r (kg·m²), unknown to the controller
     pub i_r: f64,
+    /// body pitch inertia I_p (kg·m²), unknown to the controller
     pub i_p: f64,
-    /// each link: mass (kg), inertia about its centre of mass (kg·m²), length (m)
+    /// mass of each link (kg)
     pub m_link: f64,
+    /// inertia of each link about its centre of mass (kg·m²)
     pub i_link: f64,
+    /// length of each link (m)
     pub l_link: f64,
+    /// gravitational acceleration (m/s²)
     pub g: f64,
     /// hips (a_i, b_i) in the body plane (m)
     pub hips: [[f64; 2]; LEGS],
@@ -173,32 +180,40 @@ impl Default for HelicopterCh8 {
 /// potential (module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LegState {
-    /// hip height z_i
+    /// hip height z_i (m)
     pub z: f64,
-    /// hip-to-foot distance D
+    /// hip-to-foot distance D (m)
     pub reach: f64,
-    /// absolute link angles
+    /// absolute angle α₁ of the upper link from the downward vertical (rad)
     pub alpha1: f64,
+    /// absolute angle α₂ of the lower link from the downward vertical (rad)
     pub alpha2: f64,
     /// sin q_l = sin(α₂ − α₁) (as used, i.e. after the floor)
     pub sin_knee: f64,
-    /// dα₁/dz, dα₂/dz and their derivatives
+    /// k₁ = dα₁/dz (rad/m)
     pub k1: f64,
+    /// k₂ = dα₂/dz (rad/m)
     pub k2: f64,
+    /// k₁' = dk₁/dz (rad/m²)
     pub dk1: f64,
+    /// k₂' = dk₂/dz (rad/m²)
     pub dk2: f64,
-    /// effective mass μ and dμ/dz
+    /// effective mass μ of the leg along its hip height (kg)
     pub mu: f64,
+    /// dμ/dz (kg/m)
     pub dmu: f64,
-    /// potential V_i and dV_i/dz
+    /// potential V_i of the leg (J)
     pub potential: f64,
+    /// dV_i/dz (N)
     pub dpotential: f64,
 }
 
 impl HelicopterCh8 {
+    /// n_i = (1, b_i, a_i): hip i's height is `z_i = n_iᵀ q_o`.
     pub fn n_vec(&self, i: usize) -> Vector3<f64> {
         Vector3::new(1.0, self.hips[i][1], self.hips[i][0])
     }
+    /// m_i = (0, b_i, a_i)/r_i: the body's slope along leg i's plane is `β_i = m_iᵀ q_o`.
     pub fn m_vec(&self, i: usize) -> Vector3<f64> {
         let [a, b] = self.hips[i];
         let r = a.hypot(b);
@@ -277,10 +292,12 @@ impl HelicopterCh8 {
         }
     }
 
+    /// Every leg at body pose q_o.
     pub fn legs(&self, q: &Vector3<f64>) -> [LegState; LEGS] {
         std::array::from_fn(|i| self.leg(i, self.n_vec(i).dot(q)))
     }
 
+    /// M(q_o), the inertia matrix in the body's outputs.
     pub fn mass_matrix(&self, q: &Vector3<f64>) -> Matrix3<f64> {
         let legs = self.legs(q);
         self.mass_from(&legs)
@@ -293,6 +310,7 @@ impl HelicopterCh8 {
         }
         m
     }
+    /// C(q_o, q̇_o), the Coriolis matrix in the body's outputs.
     pub fn coriolis_matrix(&self, q: &Vector3<f64>, qd: &Vector3<f64>) -> Matrix3<f64> {
         let legs = self.legs(q);
         self.coriolis_from(&legs, qd)
@@ -305,6 +323,7 @@ impl HelicopterCh8 {
         }
         c
     }
+    /// G(q_o), the gravity force in the body's outputs (N, N·m).
     pub fn gravity_vector(&self, q: &Vector3<f64>) -> Vector3<f64> {
         let legs = self.legs(q);
         self.gravity_from(&legs)

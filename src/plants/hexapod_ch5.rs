@@ -25,7 +25,7 @@
 //!
 //! # Strut Jacobian E
 //!
-//! With R(θ) = exp([θ]×) (rotation vector) and angular velocity ω = T(θ) θ̇, T(0) = I:
+//! With R(θ) = exp(\[θ\]×) (rotation vector) and angular velocity ω = T(θ) θ̇, T(0) = I:
 //! `l̇_i = d_iᵀ(ω × R p_i) = (R p_i × d_i)ᵀ ω`, so at home `E = ∂l/∂θ` has rows
 //! `e_iᵀ = (p_i × d_i)ᵀ`:
 //!
@@ -108,6 +108,7 @@ pub struct HexapodParams {
     pub height: f64,
     /// angle from a strut's base point to its platform point about the axis, rad
     pub twist: f64,
+    /// gravitational acceleration, m/s²
     pub g: f64,
 }
 
@@ -159,6 +160,8 @@ pub struct HexapodCh5 {
 const RANK_TOL: f64 = 1e-6;
 
 impl HexapodCh5 {
+    /// The hexapod with these parameters; `Err` names the first parameter that is out of range
+    /// or a geometry whose strut Jacobian E is rank deficient.
     pub fn new(params: HexapodParams) -> Result<Self, PlantError> {
         let p = &params;
         let positive = [
@@ -260,6 +263,7 @@ impl HexapodCh5 {
         })
     }
 
+    /// The physical parameters it was built from.
     pub fn params(&self) -> &HexapodParams {
         &self.params
     }

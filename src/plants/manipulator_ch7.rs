@@ -167,6 +167,8 @@ pub struct Chain {
     pub sin_abs: f64,
 }
 
+/// The manipulator of thesis ch. 7: its true parameters, its geometry, and which of the
+/// parameters the controller estimates.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ManipulatorCh7 {
     /// θ₁…θ₉ (kg·m²)
@@ -249,6 +251,7 @@ impl ManipulatorCh7 {
         Ok(())
     }
 
+    /// The indices into π of the parameters unknown to the controller, in the order of its θ.
     pub fn unknown(&self) -> &[usize] {
         &self.unknown
     }

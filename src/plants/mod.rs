@@ -23,9 +23,13 @@ pub use platform_ch6::PlatformCh6;
 pub trait Plant: Send + Sync {
     /// e.g. "platform_ch6"
     fn name(&self) -> &'static str;
+    /// Length of the state vector x.
     fn state_dim(&self) -> usize;
+    /// Number of controlled outputs y.
     fn n_outputs(&self) -> usize;
+    /// Number of actuators (length of τ).
     fn n_actuators(&self) -> usize;
+    /// One name per controlled output, in the order of y (figure and CSV labels).
     fn output_names(&self) -> Vec<String>;
     /// The physical units of the outputs and of the actuators' efforts (figure labels).
     fn physical_units(&self) -> PhysicalUnits;
@@ -61,9 +65,11 @@ pub trait Plant: Send + Sync {
     fn set_parameter(&mut self, name: &str, _value: f64) -> Result<(), PlantError> {
         Err(PlantError::unknown_parameter(name, self.parameter_names()))
     }
+    /// The plant's backstepping form, if it has one (thesis ch. 4–5).
     fn as_backstepping(&self) -> Option<&dyn BacksteppingModel> {
         None
     }
+    /// The plant's linearly parameterized Lagrangian form, if it has one (thesis ch. 6–8).
     fn as_lagrangian(&self) -> Option<&dyn LagrangianModel> {
         None
     }
@@ -88,10 +94,24 @@ pub enum PlantError {
     /// the model is singular or undefined at the current state (e.g. a chain fully stretched)
     #[error("{0}")]
     Singular(String),
+    /// a parameter change names a parameter the plant does not have
     #[error("unknown parameter `{name}` (this plant has: {})", if known.is_empty() { "none".to_string() } else { known.join(", ") })]
-    UnknownParameter { name: String, known: Vec<String> },
+    UnknownParameter {
+        /// the name asked for
+        name: String,
+        /// the plant's parameter names ([`Plant::parameter_names`])
+        known: Vec<String>,
+    },
+    /// a physical parameter has a value outside its range
     #[error("parameter `{name}` = {value}: {expected}")]
-    InvalidParameter { name: String, value: f64, expected: String },
+    InvalidParameter {
+        /// the parameter's scenario key
+        name: String,
+        /// the value given
+        value: f64,
+        /// what the value must be (e.g. "a positive finite number")
+        expected: String,
+    },
 }
 
 impl PlantError {
@@ -118,8 +138,11 @@ pub fn check_positive_parameters(params: &[(&str, f64)]) -> Result<(), PlantErro
 
 /// The backstepping form of thesis ch. 4–5: `ẋ₁ = f(x₁) x₂`, `ẋ₂ = g₁(x) + g₂(x) u`, `y = x₁`.
 pub trait BacksteppingModel: Send + Sync {
+    /// Dimension of x₁ (and of x₂): the number of outputs.
     fn n(&self) -> usize;
+    /// Number of actuators (length of u).
     fn m(&self) -> usize;
+    /// Splits the plant state x into (x₁, x₂).
     fn split(&self, x: &DVector<f64>, x1: &mut DVector<f64>, x2: &mut DVector<f64>);
     /// f(x₁)
     fn f(&self, x1: &DVector<f64>, f: &mut DMatrix<f64>);
@@ -127,23 +150,35 @@ pub trait BacksteppingModel: Send + Sync {
     fn f_inv(&self, x1: &DVector<f64>, f_inv: &mut DMatrix<f64>);
     /// d/dt f(x₁)⁻¹ along ẋ₁ = f(x₁) x₂
     fn f_inv_dot(&self, x1: &DVector<f64>, x2: &DVector<f64>, out: &mut DMatrix<f64>);
+    /// g₁(x), the drift of ẋ₂
     fn g1(&self, x: &DVector<f64>, g1: &mut DVector<f64>);
+    /// g₂(x), the input matrix of ẋ₂ (n × m)
     fn g2(&self, x: &DVector<f64>, g2: &mut DMatrix<f64>);
 }
 
 /// A Lagrangian model with linear parameterization (thesis ch. 6–8):
 /// `M v̇ + C v + G = Y(q,q̇,v,v̇) θ* + F(q,q̇,v,v̇)`, with θ* unknown to the controller.
 pub trait LagrangianModel: Send + Sync {
+    /// Number of generalized coordinates q.
     fn n(&self) -> usize;
+    /// Number of actuators (length of τ).
     fn m(&self) -> usize;
     /// number of unknown parameters
     fn p(&self) -> usize;
+    /// One name per entry of θ*, in its order.
     fn param_names(&self) -> Vec<String>;
+    /// Splits the plant state x into (q, q̇).
     fn split(&self, x: &DVector<f64>, q: &mut DVector<f64>, qd: &mut DVector<f64>);
+    /// The inertia matrix M(q) (n × n).
     fn mass(&self, q: &DVector<f64>, m: &mut DMatrix<f64>);
+    /// The Coriolis/centrifugal matrix C(q, q̇) (n × n), with `Ṁ − 2C` skew-symmetric.
     fn coriolis(&self, q: &DVector<f64>, qd: &DVector<f64>, c: &mut DMatrix<f64>);
+    /// The gravity vector G(q).
     fn gravity(&self, q: &DVector<f64>, g: &mut DVector<f64>);
+    /// The input matrix B(q) (n × m) mapping actuator efforts to generalized forces.
     fn input(&self, q: &DVector<f64>, b: &mut DMatrix<f64>);
+    /// The regressor Y(q, q̇, v, v̇) (n × p) and the known part F(q, q̇, v, v̇), so that
+    /// `M v̇ + C v + G = Y θ* + F`.
     fn regressor(
         &self,
         q: &DVector<f64>,

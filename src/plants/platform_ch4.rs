@@ -47,14 +47,21 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Vector3};
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformCh4 {
+    /// `m1`: mass of actuator 1 (lower left), kg; default 1.0
     pub m1: f64,
+    /// `m2`: mass of actuator 2 (upper left, carried by actuator 1), kg; default 1.0
     pub m2: f64,
+    /// `m3`: mass of actuator 3 (right), kg; default 1.0
     pub m3: f64,
+    /// `m_p`: platform mass, kg; default 10.0
     #[serde(rename = "m_p")]
     pub mp: f64,
+    /// `i_p`: platform moment of inertia, kg·m²; default 1.0
     #[serde(rename = "i_p")]
     pub ip: f64,
+    /// `b0`: base length between the left and right actuators, m; default 1.0
     pub b0: f64,
+    /// `g`: gravitational acceleration, m/s²; default 9.81
     pub g: f64,
 }
 
@@ -97,6 +104,7 @@ impl PlatformCh4 {
         let qb2 = C.dot(q);
         C * C.transpose() * (self.ip * self.k(qb2) * self.k_prime(qb2) * C.dot(qd))
     }
+    /// G(q) in actuator coordinates, N (constant: gravity does not depend on q here).
     pub fn gravity_vector(&self) -> Vector3<f64> {
         Vector3::new(self.m1, self.m1 + self.m2, self.m3) * self.g + A * (self.mp * self.g / 2.0)
     }

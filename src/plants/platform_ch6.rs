@@ -29,11 +29,15 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformCh6 {
+    /// `m_p`: platform mass, kg, unknown to the controller; default 10.0
     #[serde(rename = "m_p")]
     pub mp: f64,
+    /// `i_p`: platform moment of inertia, kg·m², unknown to the controller; default 1.0
     #[serde(rename = "i_p")]
     pub ip: f64,
+    /// `b0`: base length, m; default 1.0
     pub b0: f64,
+    /// `g`: gravitational acceleration, m/s²; default 9.81
     pub g: f64,
 }
 
@@ -61,9 +65,11 @@ impl PlatformCh6 {
     fn di(&self) -> Matrix2<f64> {
         Matrix2::new(3.0, -1.0, -1.0, 1.0) / self.b0
     }
+    /// D_c, the (constant) inertia matrix in the output coordinates x_o.
     pub fn mass_matrix(&self) -> Matrix2<f64> {
         Self::d0() + Self::dm() * self.mp + self.di() * self.ip
     }
+    /// G_c, the (constant) gravity force in the output coordinates x_o, N.
     pub fn gravity_vector(&self) -> Vector2<f64> {
         Vector2::new(4.0 * self.g, self.g) + Vector2::new(1.5, 0.5) * (self.mp * self.g)
     }
