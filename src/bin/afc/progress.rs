@@ -36,6 +36,7 @@ impl Progress {
         Progress { multi: None }
     }
 
+    /// Whether bars are shown.
     pub fn enabled(&self) -> bool {
         self.multi.is_some()
     }
