@@ -16,24 +16,29 @@ use super::{PatternInfo, Recorder, RunInfo};
 use crate::control::{AllocationMode, StepStats};
 use crate::plants::PhysicalUnits;
 
+/// Sample period of the fixture runs, s.
 pub(crate) const TS: f64 = 0.01;
 
 /// Actuator 3 is failed on steps FAIL_START..FAIL_END.
 pub(crate) const FAIL_START: u64 = 40;
+/// The first step after the failure (actuator 3 works again).
 pub(crate) const FAIL_END: u64 = 70;
 
 /// A fresh directory, removed when dropped.
 pub(crate) struct TestDir(tempfile::TempDir);
 
 impl TestDir {
+    /// A new empty directory under the system's temporary directory.
     pub(crate) fn new() -> Self {
         TestDir(tempfile::Builder::new().prefix("afc-record-").tempdir().unwrap())
     }
 
+    /// The directory's path.
     pub(crate) fn path(&self) -> &Path {
         self.0.path()
     }
 
+    /// The path of `name` inside the directory.
     pub(crate) fn join(&self, name: &str) -> PathBuf {
         self.0.path().join(name)
     }

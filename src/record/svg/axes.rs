@@ -28,17 +28,13 @@ impl TimeAxis {
     }
 }
 
+/// A panel's vertical scale.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Scale {
-    Linear {
-        lo: f64,
-        hi: f64,
-    },
+    /// linear from lo to hi, in data units
+    Linear { lo: f64, hi: f64 },
     /// decades lo..hi of log₁₀
-    Log {
-        lo: i32,
-        hi: i32,
-    },
+    Log { lo: i32, hi: i32 },
 }
 
 impl Scale {
@@ -152,9 +148,13 @@ fn tick_label(k: i64, step: f64, e: i32) -> String {
 
 /// The horizontal axis shared by the panels of a chart.
 pub(crate) struct Axis {
+    /// left end, in data units
     pub lo: f64,
+    /// right end, in data units
     pub hi: f64,
+    /// axis label
     pub label: String,
+    /// tick positions (data units) and their labels
     pub ticks: Vec<(f64, String)>,
 }
 
@@ -170,6 +170,7 @@ impl Axis {
         }
     }
 
+    /// The SVG x coordinate of data value `v`.
     pub(crate) fn x(&self, v: f64) -> f64 {
         LEFT + (v - self.lo) / (self.hi - self.lo) * PLOT_W
     }

@@ -9,7 +9,9 @@ use super::writer::{coord, dash_attr, esc, line};
 
 /// A curve of a panel.
 pub(crate) struct Line {
+    /// legend entry
     pub label: String,
+    /// stroke colour
     pub color: &'static str,
     /// `stroke-dasharray`, None for solid
     pub dash: Option<&'static str>,
@@ -22,21 +24,32 @@ pub(crate) struct Line {
 /// A horizontal (`y`) or vertical (`x`) reference line across a panel, with its legend label
 /// (`None`: no legend entry).
 pub(crate) struct Rule {
+    /// position in data units (x for a vertical rule, y otherwise)
     pub at: f64,
+    /// vertical (at an x) rather than horizontal (at a y)
     pub vertical: bool,
+    /// stroke colour
     pub color: &'static str,
+    /// `stroke-dasharray`, None for solid
     pub dash: Option<&'static str>,
+    /// legend entry
     pub label: Option<String>,
 }
 
+/// One panel of a chart: its curves and reference lines on a vertical scale of their own.
 pub(crate) struct Panel {
+    /// vertical axis label
     pub ylabel: String,
+    /// vertical scale
     pub scale: Scale,
+    /// the curves
     pub lines: Vec<Line>,
+    /// the reference lines
     pub rules: Vec<Rule>,
 }
 
 impl Panel {
+    /// A panel of these curves, without reference lines.
     pub(crate) fn new(ylabel: String, scale: Scale, lines: Vec<Line>) -> Self {
         Panel {
             ylabel,
@@ -59,17 +72,25 @@ impl Panel {
 
 /// A shaded span of the horizontal axis with its label above the first panel.
 pub(crate) struct Shade {
+    /// start, in horizontal data units
     pub from: f64,
+    /// end, in horizontal data units
     pub to: f64,
+    /// text above the span
     pub label: String,
 }
 
 /// Stacked panels sharing a horizontal axis, with a title, a subtitle and shaded spans.
 pub(crate) struct Chart {
+    /// first heading line
     pub title: String,
+    /// second heading line
     pub subtitle: String,
+    /// the shared horizontal axis
     pub x: Axis,
+    /// shaded spans (e.g. failure intervals)
     pub shaded: Vec<Shade>,
+    /// the panels, top to bottom
     pub panels: Vec<Panel>,
 }
 

@@ -94,8 +94,11 @@ fn value_range<'a>(lists: impl IntoIterator<Item = &'a [(f64, f64)]>) -> (f64, f
 /// How the runs of a figure are drawn: one run, or several overlaid (each with its name and
 /// line style, and for the efforts a panel of its own).
 pub(crate) struct Overlay<'a> {
+    /// the run's name in the legend
     pub name: &'a str,
+    /// the run's curves, one per series, as (t, value)
     pub points: &'a [Vec<(f64, f64)>],
+    /// the run's `stroke-dasharray`, None for solid
     pub dash: Option<&'static str>,
 }
 

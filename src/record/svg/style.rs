@@ -9,6 +9,7 @@ pub(super) const PANEL_H: f64 = 150.0;
 pub(super) const GAP: f64 = 18.0;
 pub(super) const BOTTOM: f64 = 50.0;
 
+/// Series colours, cycled in order.
 pub(crate) const PALETTE: [&str; 10] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
 ];
