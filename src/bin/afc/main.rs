@@ -37,13 +37,13 @@ struct RunArgs {
     /// `clarabel`: every QP solve through Clarabel (no closed-form shortcut)
     #[arg(long, value_enum)]
     solver: Option<SolverChoice>,
-    /// output directory (default `runs/<scenario>/`)
+    /// output directory (default runs/<scenario>/)
     #[arg(long)]
     out: Option<PathBuf>,
     /// print the summary as JSON on stdout (the table goes to stderr)
     #[arg(long)]
     json: bool,
-    /// also write the trajectory as CSV (`<out>/<allocation>.csv`)
+    /// also write the trajectory as CSV (<out>/<allocation>.csv)
     #[arg(long)]
     csv: bool,
     /// no progress bar (one is shown on a terminal for runs longer than about a second)
@@ -62,14 +62,14 @@ enum Command {
         allocation: Option<AllocationMode>,
     },
     /// Run a scenario with fixed and with QP allocation and show them side by side
-    /// (JSON: `{"fixed": <summary>, "qp": <summary>}`).
+    /// (JSON: {"fixed": <summary>, "qp": <summary>}).
     Compare {
         #[command(flatten)]
         args: RunArgs,
     },
     /// List the built-in scenarios (and any others in ./scenarios).
     List,
-    /// Fault-injection campaign: draw variants from the scenario's `[sweep]` table and run them
+    /// Fault-injection campaign: draw variants from the scenario's [sweep] table and run them
     /// in parallel (runs.csv, runs.json, summary.json, worst/); or, with --limit-scale, a
     /// limit sweep (limits.csv, limits.json, limits.svg).
     Sweep(sweep::SweepArgs),
@@ -77,7 +77,7 @@ enum Command {
     SweepMerge(sweep::MergeArgs),
     /// Redraw a run's figure from its MCAP log.
     Plot {
-        /// the run's log (`<out>/<allocation>.mcap`)
+        /// the run's log (<out>/<allocation>.mcap)
         mcap: PathBuf,
         /// the figure to write [the log's path with .svg]
         #[arg(long)]
@@ -109,7 +109,7 @@ impl From<ScenarioError> for Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // SIGINT/SIGTERM: stop every run at its next step and finish the outputs; a second one exits
-    // at once (interrupt.rs)
+    // at once (afc::interrupt)
     if let Err(e) = interrupt::install() {
         eprintln!("warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run will lose its outputs");
     }

@@ -36,7 +36,6 @@ impl Progress {
         Progress { multi: None }
     }
 
-    /// Whether bars are shown.
     pub fn enabled(&self) -> bool {
         self.multi.is_some()
     }

@@ -19,17 +19,13 @@ use std::path::PathBuf;
 /// Which allocations a campaign runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default)]
 pub enum Allocations {
-    /// fixed allocation only
     Fixed,
-    /// QP allocation only
     Qp,
-    /// fixed and QP, on the same draws
     #[default]
     Both,
 }
 
 impl Allocations {
-    /// The allocation modes to run, fixed first.
     pub fn modes(self) -> Vec<AllocationMode> {
         match self {
             Allocations::Fixed => vec![AllocationMode::Fixed],
@@ -39,12 +35,11 @@ impl Allocations {
     }
 }
 
-/// The options of `afc sweep`.
 #[derive(clap::Args, Debug)]
 pub struct SweepArgs {
-    /// scenario file with a `[sweep]` table, or the name of a built-in scenario
+    /// scenario file with a [sweep] table, or the name of a built-in scenario
     pub scenario: String,
-    /// number of variants to draw from the `[sweep]` ranges
+    /// number of variants to draw from the [sweep] ranges
     #[arg(long)]
     pub samples: Option<u64>,
     /// seed of the draws (draw i uses its own generator from (seed, i))
@@ -56,14 +51,14 @@ pub struct SweepArgs {
     /// worker threads [the machine's cores]
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// output folder [`runs/<scenario>/sweep`, or `runs/<scenario>/limits` with --limit-scale]
+    /// output folder [runs/<scenario>/sweep, or runs/<scenario>/limits with --limit-scale]
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// run only shard I of N (draws i with i mod N = I), into `<out>/shard-I-of-N`; unset, it is
+    /// run only shard I of N (draws i with i mod N = I), into <out>/shard-I-of-N; unset, it is
     /// read from SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT when those are set
     #[arg(long)]
     pub shard: Option<Shard>,
-    /// worst cases written per allocation to `<out>/worst/`
+    /// worst cases written per allocation to <out>/worst/
     #[arg(long, default_value_t = 3)]
     pub worst: usize,
     /// `clarabel`: every QP solve through Clarabel
@@ -81,7 +76,6 @@ pub struct SweepArgs {
     pub quiet: bool,
 }
 
-/// The options of `afc sweep-merge`.
 #[derive(clap::Args, Debug)]
 pub struct MergeArgs {
     /// shard folders written by `afc sweep --shard` (or a Slurm array), or the folder that
