@@ -155,7 +155,7 @@ pub enum RunError {
     },
     /// the run could not go on (the plant refused its state, a recorder failed)
     #[error(transparent)]
-    Failed(crate::runner::RunError),
+    Failed(Box<crate::runner::RunError>),
 }
 
 impl RunError {
@@ -279,7 +279,7 @@ pub fn run_metrics(sc: &Scenario, ov: Overrides, extra: &mut [&mut dyn Recorder]
     }
     let report = crate::runner::run(sc, options).map_err(|e| match e {
         crate::runner::RunError::Scenario(e) => RunError::Build(e),
-        failed => RunError::Failed(failed),
+        failed => RunError::Failed(Box::new(failed)),
     })?;
     let (path, mode) = (sc.path.clone(), sc.mode(ov));
     match report.status {

@@ -5,7 +5,7 @@
 //! receives the signals (through `signal-hook`'s self-pipe, so nothing runs in signal-handler
 //! context):
 //!
-//! * the **first** signal sets the flag and says so on stderr. [`Simulation::run`] loads it
+//! * the **first** signal sets the flag and says so on stderr. [`Simulation::run_until`] loads it
 //!   (one relaxed atomic load) at the end of every control step and, when set, stops: every
 //!   recorder finishes what it has (the MCAP, SVG and CSV are complete up to that step) and
 //!   the run returns [`SimError::Interrupted`] with the time reached. The CLI prints the
@@ -21,9 +21,10 @@
 //! SIGTERM is treated like SIGINT (also exit code 130), so `timeout` and process managers get
 //! the same graceful stop.
 //!
-//! Without [`install`] (the library used on its own) nothing sets the flag except [`request`].
+//! The flag is the binary's: every run gets it through `RunOptions::stop_flag`, and campaigns
+//! through their `stop` parameter; the library itself reads no process-wide flag.
 //!
-//! [`Simulation::run`]: afc::sim::Simulation::run
+//! [`Simulation::run_until`]: afc::sim::Simulation::run_until
 //! [`SimError::Interrupted`]: afc::sim::SimError::Interrupted
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -39,16 +40,6 @@ static REQUESTED: AtomicBool = AtomicBool::new(false);
 /// The process-wide stop flag the simulation loop checks.
 pub fn flag() -> &'static AtomicBool {
     &REQUESTED
-}
-
-/// Whether a stop was requested.
-pub fn requested() -> bool {
-    REQUESTED.load(Ordering::Relaxed)
-}
-
-/// Requests a stop, as the first signal does.
-pub fn request() {
-    REQUESTED.store(true, Ordering::Relaxed);
 }
 
 /// Starts the signal thread (see the [module docs](self)). Call once, before any run.

@@ -31,15 +31,6 @@ impl Progress {
         }
     }
 
-    /// No bars at all.
-    pub fn off() -> Self {
-        Progress { multi: None }
-    }
-
-    pub fn enabled(&self) -> bool {
-        self.multi.is_some()
-    }
-
     /// A bar for a run's simulated time (a recorder to add to the run).
     pub fn sim(&self, label: &str) -> SimProgress {
         SimProgress {
