@@ -109,7 +109,7 @@ impl From<ScenarioError> for Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // SIGINT/SIGTERM: stop every run at its next step and finish the outputs; a second one exits
-    // at once (afc::interrupt)
+    // at once (the interrupt module)
     if let Err(e) = interrupt::install() {
         eprintln!("warning: cannot handle SIGINT/SIGTERM ({e}); an interrupted run will lose its outputs");
     }
