@@ -34,7 +34,7 @@ t_start=$(date +%s.%N)
 say() { echo "[slurm-test] $*" >&2; }
 elapsed() { awk -v a="$t_start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }'; }
 # a process that exists and is not a zombie
-running() { [ -r "/proc/$1/stat" ] && [ "$(awk '{ print $3 }' "/proc/$1/stat")" != Z ]; }
+running() { [ -r "/proc/$1/stat" ] && [ "$(awk '{ print $3 }' "/proc/$1/stat" 2>/dev/null)" != Z ]; }
 
 [ -x "$afc" ] || { say "no release binary at $afc (run: cargo build --release)"; exit 1; }
 [ "$(id -u)" = 0 ] || { say "must run as root (installs packages, starts daemons)"; exit 1; }
