@@ -308,10 +308,21 @@ grep -q "shard-1-of-2: incomplete shard" "$dir/refused.err" || fail "the refusal
 [ ! -e "$stop/merged" ] || fail "the refused merge wrote $stop/merged"
 say "merge refused: $(cat "$dir/refused.err")"
 
-timeout 10 scontrol requeue "${array2}_1" || fail "scontrol requeue failed"
-# Slurm holds a requeued job back for about two minutes (its BeginTime); start it at once
-timeout 10 scontrol update JobId="${array2}_1" StartTime=now || fail "cannot release the requeued task"
-wait_state "${array2}_1" COMPLETED
+# slurmd revokes a killed job's credential with a time in whole seconds, and rejects a launch
+# whose credential is not newer ("Job credential revoked"): a task requeued within the second
+# of its kill fails to start. Wait past that second, and requeue again should a launch still
+# be rejected.
+for attempt in 1 2 3; do
+  sleep 2
+  timeout 10 scontrol requeue "${array2}_1" || fail "scontrol requeue failed"
+  # Slurm holds a requeued job back for about two minutes (its BeginTime); start it at once
+  timeout 10 scontrol update JobId="${array2}_1" StartTime=now || fail "cannot release the requeued task"
+  wait_state "${array2}_1" 'FAILED|COMPLETED'
+  [ "$(task_state "${array2}_1")" = COMPLETED ] && break
+  grep -q "^resuming " "$stop/slurm-${array2}_1.out" && fail "the resumed task failed: $(tail -n 5 "$stop/slurm-${array2}_1.out")"
+  say "the requeued task was not launched (attempt $attempt); requeueing again"
+done
+[ "$(task_state "${array2}_1")" = COMPLETED ] || fail "the requeued task never completed"
 grep -q "^resuming .*completed runs kept" "$stop/slurm-${array2}_1.out" || {
   cat "$stop/slurm-${array2}_1.out" >&2
   fail "the requeued task did not resume"
